@@ -1,0 +1,68 @@
+"""The ``dexteach`` command line.
+
+Every leaf command is a typed dataclass (fields with docstrings) whose ``run()`` does the work; tyro turns the
+dataclass into the command's flags and ``--help``. Commands are registered by their words (``"bench sim"``,
+``"demos record"``); the dispatcher picks the longest matching word sequence. A `DexteachError` (or a missing
+file) becomes one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from dexteach.errors import DexteachError
+
+# command words -> "module:DataclassName"; modules are imported lazily so `dexteach --help` stays fast.
+COMMANDS: dict[str, str] = {
+    "tasks": "dexteach.commands.sim:TasksCmd",
+    "render": "dexteach.commands.sim:RenderCmd",
+    "bench sim": "dexteach.commands.sim:BenchSimCmd",
+}
+
+
+def _usage() -> str:
+    lines = ["usage: dexteach COMMAND [--help] [ARGS]", "", "commands:"]
+    for words, target in COMMANDS.items():
+        mod, name = target.split(":")
+        lines.append(f"  {words:<22} {name}")
+    return "\n".join(lines)
+
+
+def _resolve(argv: list[str]) -> tuple[str, list[str]] | None:
+    for n in range(min(3, len(argv)), 0, -1):
+        words = " ".join(argv[:n])
+        if words in COMMANDS:
+            return words, argv[n:]
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``dexteach`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    hit = _resolve(argv)
+    if hit is None:
+        print(_usage(), file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
+        return 0 if not argv or argv[0] in ("-h", "--help") else 2
+    words, rest = hit
+    mod_name, cls_name = COMMANDS[words].split(":")
+    import tyro
+
+    cls = getattr(importlib.import_module(mod_name), cls_name)
+    cmd = tyro.cli(cls, args=rest, prog=f"dexteach {words}", description=cls.__doc__)
+    try:
+        result = cmd.run()
+    except DexteachError as exc:
+        print(f"dexteach {words}: error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"dexteach {words}: error: file not found: {exc.filename or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"dexteach {words}: interrupted", file=sys.stderr)
+        return 130
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

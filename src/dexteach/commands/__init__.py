@@ -1,0 +1,1 @@
+"""CLI command dataclasses, one module per area (sim, train, demos, ...)."""
