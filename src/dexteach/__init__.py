@@ -1,0 +1,30 @@
+"""dexteach: teach two simulated Shadow hands bimanual manipulation from imperfect demos plus RL (IBC-RL)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+# MuJoCo reads MUJOCO_GL when it is first imported: default to headless EGL where there is no display
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    # keep `import dexteach` light: the simulator (mujoco, torch) loads on first use
+    if name in ("TASKS", "make_vec"):
+        from dexteach import tasks
+
+        return getattr(tasks, name)
+    raise AttributeError(f"module 'dexteach' has no attribute {name!r}")
+
+
+def _register_gym() -> None:
+    from dexteach.envs.gym_env import register
+
+    register()
+
+
+__all__ = ["TASKS", "make_vec", "__version__"]

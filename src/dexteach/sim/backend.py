@@ -1,0 +1,122 @@
+"""Stepping backends: the only place that calls a physics engine.
+
+A backend owns ``num_envs`` copies of one compiled ``MjModel`` and exposes the MuJoCo data fields the tasks
+read as live ``(num_envs, ...)`` torch tensors (named, engine-independent). Task code never calls MuJoCo
+directly; a second backend (MuJoCo Warp on a GPU) implements the same small interface.
+
+``CBackend`` steps the C engine with ``mujoco.batch`` on a native thread pool; its fields are zero-copy torch
+views of the batch's float64 arrays, so reading an observation costs one gather, never an ``mj_forward``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Protocol
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import torch
+
+#: MjData fields that make up a simulation's state (written by resets and ``set_state``).
+STATE_FIELDS: tuple[str, ...] = (
+    "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "qfrc_applied", "time",
+)  # fmt: skip
+#: Derived fields the tasks read after a step.
+OUTPUT_FIELDS: tuple[str, ...] = ("sensordata", "qfrc_actuator", "qfrc_constraint")
+
+
+class Backend(Protocol):
+    """What the task layer needs from a physics engine."""
+
+    model: mujoco.MjModel
+    num_envs: int
+    device: torch.device
+
+    def field(self, name: str) -> torch.Tensor:
+        """Live (num_envs, ...) tensor over a state or output field."""
+        ...
+
+    def step(self, nstep: int) -> None:
+        """Advance every env by ``nstep`` physics steps (controls and applied wrenches already written)."""
+        ...
+
+    def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """Reset envs ``ids`` to model defaults, write their qpos/qvel and make derived fields current."""
+        ...
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """A copy of every env's full state."""
+        ...
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a state from `get_state`, including derived fields."""
+        ...
+
+
+def default_threads() -> int:
+    """Threads for the physics pool: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class CBackend:
+    """MuJoCo's C engine over ``mujoco.batch.Batch`` (float64, CPU)."""
+
+    def __init__(self, model: mujoco.MjModel, num_envs: int, *, nthread: int | None = None) -> None:
+        self.model = model
+        self.num_envs = int(num_envs)
+        self.device = torch.device("cpu")
+        self.nthread = nthread or default_threads()
+        self._batch = mujoco.batch.Batch(model, self.num_envs, nthread=self.nthread)
+        self._np = {f: self._batch.bind(f) for f in STATE_FIELDS + OUTPUT_FIELDS}
+        self._views = {f: torch.from_numpy(a) for f, a in self._np.items() if a.flags.writeable}
+        self._batch.reset()
+
+    def field(self, name: str) -> torch.Tensor:
+        """Zero-copy view; output fields are refreshed in place after every engine call."""
+        view = self._views.get(name)
+        if view is None:
+            arr = self._np[name]
+            # read-only outputs: a torch view shares memory; torch warns on non-writeable arrays, so flip the
+            # flag on our own view object only (the batch rewrites the buffer, we never write to it)
+            arr = arr.view()
+            arr.flags.writeable = True
+            view = self._views[name] = torch.from_numpy(arr)
+        return view
+
+    def step(self, nstep: int) -> None:
+        """Advance all envs; instabilities are reset by MuJoCo itself and show up as a rewound ``time``."""
+        self._batch.step(None, nstep)
+
+    def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """Model-default reset of ``ids``, then the given qpos/qvel, then a forward pass for those envs only."""
+        idx = ids.cpu().numpy().astype(np.int64)
+        if idx.size == 0:
+            return
+        self._batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._np["qpos"][idx] = qpos.cpu().numpy()
+        self._np["qvel"][idx] = qvel.cpu().numpy()
+        self._batch.forward(idx)
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of all state fields."""
+        return {f: np.array(self._np[f], copy=True) for f in STATE_FIELDS}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Write all state fields back and recompute derived fields."""
+        for f in STATE_FIELDS:
+            self._np[f][...] = state[f]
+        self._batch.forward(None)
+
+    def data(self, env: int) -> mujoco.MjData:
+        """One env as an ``MjData`` with derived fields computed (for rendering and debugging)."""
+        d = self._batch.get_data(env)
+        mujoco.mj_forward(self.model, d)
+        return d
+
+    def raw_step_ceiling(self, nstep: int) -> None:
+        """The bare physics call, for the benchmark's ceiling."""
+        self._batch.step(None, nstep)

@@ -1,0 +1,47 @@
+"""Batched quaternion helpers in torch (w, x, y, z convention, as MuJoCo)."""
+
+from __future__ import annotations
+
+import torch
+
+
+def quat_conj(q: torch.Tensor) -> torch.Tensor:
+    """Conjugate of (..., 4) quaternions."""
+    return torch.cat([q[..., :1], -q[..., 1:]], dim=-1)
+
+
+def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product a * b of (..., 4) quaternions."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
+
+
+def quat_angle_to(q: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """Rotation angle between orientations: ``2 asin(min(1, |xyz(q * conj(goal))|))`` (Bi-DexHands' ``rot``)."""
+    diff = quat_mul(q, quat_conj(goal))
+    return 2.0 * torch.asin(torch.clamp(torch.linalg.vector_norm(diff[..., 1:], dim=-1), max=1.0))
+
+
+def euler_xyz(q: torch.Tensor) -> torch.Tensor:
+    """Roll, pitch, yaw (extrinsic x-y-z, each wrapped into [0, 2 pi) like Isaac Gym's ``get_euler_xyz``)."""
+    w, x, y, z = q.unbind(-1)
+    roll = torch.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = torch.asin(torch.clamp(2.0 * (w * y - z * x), -1.0, 1.0))
+    yaw = torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return torch.remainder(torch.stack([roll, pitch, yaw], dim=-1), 2 * torch.pi)
+
+
+def yaw_quat(yaw: float | torch.Tensor) -> torch.Tensor:
+    """Quaternion of a rotation by ``yaw`` about world z."""
+    yaw = torch.as_tensor(yaw, dtype=torch.float64)
+    zero = torch.zeros_like(yaw)
+    return torch.stack([torch.cos(yaw / 2), zero, zero, torch.sin(yaw / 2)], dim=-1)

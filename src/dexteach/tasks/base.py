@@ -1,0 +1,418 @@
+"""The batched two-hand environment every task derives from.
+
+A task module declares its scene (objects, hand placements), its named quantities, reward terms, failure and
+success predicates and its subtasks; this base owns everything shared: composing and compiling the scene,
+resolving names to indices once, mapping the 52-d action onto the rig (world-frame base wrench + joint
+targets), the observation gather plan, Table I noise, auto-reset, NaN handling and state round trips.
+
+All per-step work is batched torch over (num_envs, ...) tensors; the physics engine is behind a `Backend`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+import torch
+
+from dexteach.sim import constants as C
+from dexteach.sim import rig
+from dexteach.sim.backend import Backend, CBackend
+from dexteach.sim.math import euler_xyz, quat_conj, quat_mul
+from dexteach.tasks import rewards as R
+from dexteach.tasks.config import TaskConfig
+from dexteach.tasks.observations import ObsPlan, ObsSlice
+
+DT_REFERENCE = 1.0 / 60.0  # the reference scales base forces by its sim dt (1/60 s)
+
+
+@dataclass
+class Quantities:
+    """Named per-env quantities of one step, from which observations, rewards and predicates are computed.
+
+    Shapes: fingertips (N, 2, 5, 3) (hand order right, left); handles (N, 2, 3); dist (N, 2) = eq. 20's r_d, l_d;
+    obj_pos (N, 3), obj_quat (N, 4); ``extra`` holds task-specific entries by name.
+    """
+
+    fingertips: torch.Tensor
+    handles: torch.Tensor
+    dist: torch.Tensor
+    obj_pos: torch.Tensor
+    obj_quat: torch.Tensor
+    extra: dict[str, torch.Tensor]
+
+
+class BimanualTask(ABC):
+    """Base of the four tasks; see the module docstring. Implements the `dexteach.vec_env.VecEnv` contract."""
+
+    name: ClassVar[str]
+    config_type: ClassVar[type[TaskConfig]] = TaskConfig
+    subtasks: ClassVar[tuple[str, ...]] = ("reach", "manipulation")
+    episode_length: ClassVar[int]
+    transition_scale: ClassVar[float] = 0.5
+    orientation_scale: ClassVar[float] = 0.1
+    object_body: ClassVar[str]
+    handle_sites: ClassVar[tuple[str, str]]
+    reach_threshold: ClassVar[float] = 0.3  # eq. 20 distance (sum over 5 tips) under which a hand has reached
+    reward_range: tuple[float, float] = (0.0, 1.0)
+    camera: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
+        (-0.75, -0.55, 1.25), (0.2, 0.0, 0.62))  # overview camera: position, target
+
+    def __init__(self, num_envs: int, seed: int = 0, device: str = "cpu", config: TaskConfig | None = None,
+                 backend: str = "c") -> None:
+        self.cfg = config or self.config_type()
+        self.cfg.validate()
+        self.num_envs = int(num_envs)
+        self.substeps = self.cfg.substeps
+        self.max_episode_steps = self.cfg.max_episode_steps or self.episode_length
+        spec = rig.new_scene(self.cfg.timestep)
+        self.build_scene(spec)
+        for hand in C.HANDS:
+            rig.add_hand(spec, hand, self.placements()[hand], forearm_collision=self.cfg.forearm_collision)
+        rig.add_body_sensors(spec, self.object_body)
+        for site in self.handle_sites:
+            rig.add_site_pos_sensor(spec, site)
+        self.add_sensors(spec)
+        rig.add_camera(spec, "overview", *self.camera)
+        self.spec = spec
+        self.model: mujoco.MjModel = spec.compile()
+        self.backend: Backend = self._make_backend(backend, device)
+        self.device = self.backend.device
+        self._resolve()
+        self._gen = torch.Generator(device="cpu")
+        self._seed = seed
+        self._gen.manual_seed(seed)
+        n, dev = self.num_envs, self.device
+        self.episode_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.global_step = 0
+        self.last_actions = torch.zeros(n, C.ACTION_DIM, device=dev)
+        self._obs_noise = torch.zeros(n, self.obs_dim, device=dev)
+        self._act_noise = torch.zeros(n, C.ACTION_DIM, device=dev)
+        self._obs = torch.zeros(n, self.obs_dim, device=dev)
+
+    # ---- what each task declares -------------------------------------------------------------------------
+    @abstractmethod
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        """Add the table and the objects."""
+
+    @abstractmethod
+    def placements(self) -> dict[str, rig.HandPlacement]:
+        """Start poses of the two hand mounts."""
+
+    def add_sensors(self, spec: mujoco.MjSpec) -> None:
+        """Extra sensors a task needs beyond the object pose and the two handle points."""
+
+    def home_qpos(self, qpos0: np.ndarray) -> np.ndarray:
+        """The reset configuration; by default the model's (hands straight, objects where built)."""
+        return qpos0
+
+    def extra_quantities(self, src: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Task-specific named quantities from the source rows ``[qpos | qvel | qfrc | sensordata]``."""
+        return {}
+
+    def extra_obs(self, plan: ObsPlan) -> None:
+        """The task's entries after the object block (default: the two handle points)."""
+        for i, site in enumerate(self.handle_sites):
+            plan.linear(f"object/handle_{C.HANDS[i]}_pos", self._sensor(f"{site}_pos"))
+
+    def goal_pose(self) -> np.ndarray:
+        """Goal pose (pos, quat) of the object for the ``thesis`` observation layout."""
+        return np.concatenate([self._home_obj_pose[:3], self._home_obj_pose[3:]])
+
+    @abstractmethod
+    def reward_terms(self, q: Quantities) -> R.Terms:
+        """Named reward terms (their sum is the reward)."""
+
+    @abstractmethod
+    def failure(self, q: Quantities) -> torch.Tensor:
+        """(N,) bool: the episode ends early (terminated)."""
+
+    @abstractmethod
+    def success(self, q: Quantities) -> torch.Tensor:
+        """(N,) bool: the task's success criterion."""
+
+    def reach_done(self, q: Quantities) -> torch.Tensor:
+        """(N,) bool: the "reach" subtask is complete (both hands' eq. 20 distances below the threshold)."""
+        return (q.dist < self.reach_threshold).all(dim=-1)
+
+    # ---- construction helpers ---------------------------------------------------------------------------
+    def _make_backend(self, backend: str, device: str) -> Backend:
+        from dexteach.errors import DexteachError, check_choice
+
+        check_choice("backend", backend, ("c", "warp"))
+        if backend == "c":
+            if torch.device(device).type != "cpu":
+                raise DexteachError(f"the C backend runs on the CPU; got device={device!r} (use backend='warp')")
+            return CBackend(self.model, self.num_envs, nthread=self.cfg.nthread or None)
+        from dexteach.sim.warp_backend import WarpBackend  # optional extra
+
+        return WarpBackend(self.model, self.num_envs, device=device)
+
+    def _sensor(self, name: str) -> np.ndarray:
+        s = self.model.sensor(name)
+        return self._sd_base + s.adr[0] + np.arange(s.dim[0])
+
+    def _resolve(self) -> None:
+        m = self.model
+        self._nq, self._nv = m.nq, m.nv
+        self._sd_base = m.nq + 2 * m.nv  # source row: [qpos | qvel | qfrc | sensordata]
+        jq, jd, lo, hi = [], [], [], []
+        for hand in C.HANDS:
+            for j in C.JOINTS:
+                jnt = m.joint(C.name(hand, j))
+                jq.append(m.jnt_qposadr[jnt.id])
+                jd.append(m.jnt_dofadr[jnt.id])
+                lo.append(jnt.range[0])
+                hi.append(jnt.range[1])
+        jq, jd, lo, hi = (np.asarray(v).reshape(2, -1) for v in (jq, jd, lo, hi))
+        act_ids, a_lo, a_hi = [], [], []
+        for hand in C.HANDS:
+            for j in C.ACTUATED:
+                a = m.actuator(C.name(hand, f"A_{j}"))
+                act_ids.append(a.id)
+                a_lo.append(a.ctrlrange[0])
+                a_hi.append(a.ctrlrange[1])
+        dev = self.device
+        t = lambda x, dt=torch.float64: torch.as_tensor(np.asarray(x), dtype=dt, device=dev)  # noqa: E731
+        self._act_ids = t(act_ids, torch.long)
+        self._act_mid = t((np.asarray(a_lo) + a_hi) / 2)
+        self._act_half = t((np.asarray(a_hi) - a_lo) / 2)
+        self._joint_cols = t([h * C.HAND_ACTION_DIMS + C.BASE_DIMS + i for h in range(2)
+                              for i in range(len(C.ACTUATED))], torch.long)
+        self._forearm_ids = t([m.body(C.name(h, "forearm")).id for h in C.HANDS], torch.long)
+        self._force_scale = DT_REFERENCE * self.transition_scale * 1e5
+        self._torque_scale = DT_REFERENCE * self.orientation_scale * 1e3
+        self._tip_idx = t(np.stack([np.stack([self._sensor(C.name(h, f"fingertip_{f}_pos")) for f in C.FINGERS])
+                                    for h in C.HANDS]), torch.long)  # (2, 5, 3)
+        self._handle_idx = t(np.stack([self._sensor(f"{s}_pos") for s in self.handle_sites]), torch.long)
+        self._obj_pos_idx = t(self._sensor(f"{self.object_body}_pos"), torch.long)
+        self._obj_quat_idx = t(self._sensor(f"{self.object_body}_quat"), torch.long)
+        self._forearm_quat_idx = t(np.stack([self._sensor(f"{C.name(h, 'forearm')}_quat") for h in C.HANDS]),
+                                   torch.long)
+        # reset configuration
+        self._qpos_home = self.home_qpos(m.qpos0.copy())
+        d = mujoco.MjData(m)
+        d.qpos[:] = self._qpos_home
+        mujoco.mj_kinematics(m, d)
+        obj = m.body(self.object_body).id
+        self._home_obj_pose = np.concatenate([d.xpos[obj], d.xquat[obj]])
+        self._qpos_home_t = t(self._qpos_home)
+        self._build_obs_plan(jq, jd, lo, hi)
+
+    def _build_obs_plan(self, jq: np.ndarray, jd: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        plan = ObsPlan()
+        nq, nv = self._nq, self._nv
+        euler, last = [], []
+        for h, hand in enumerate(C.HANDS):
+            plan.linear(f"{hand}/joint_pos", jq[h], 2.0 / (hi[h] - lo[h]), -(hi[h] + lo[h]) / (hi[h] - lo[h]))
+            plan.linear(f"{hand}/joint_vel", nq + jd[h], 0.2)
+            plan.linear(f"{hand}/joint_force", nq + nv + jd[h], 10.0)
+            tips = [np.concatenate([self._sensor(C.name(hand, f"fingertip_{f}_{k}"))
+                                    for k in ("pos", "quat", "linvel", "angvel")]) for f in C.FINGERS]
+            plan.linear(f"{hand}/fingertip_state", np.concatenate(tips))
+            ft = [np.concatenate([self._sensor(C.name(hand, f"ft_{f}_{k}")) for k in ("force", "torque")])
+                  for f in C.FINGERS]
+            plan.linear(f"{hand}/fingertip_force_torque", np.concatenate(ft), 10.0)
+            plan.linear(f"{hand}/hand_pos", self._sensor(f"{C.name(hand, 'hand_center')}_pos"))
+            euler.append(plan.block(f"{hand}/hand_euler", 3))
+            last.append(plan.block(f"{hand}/last_actions", C.HAND_ACTION_DIMS))
+        ob = self.object_body
+        plan.linear("object/pose", np.concatenate([self._sensor(f"{ob}_pos"), self._sensor(f"{ob}_quat")]))
+        plan.linear("object/linvel", self._sensor(f"{ob}_linvel"))
+        plan.linear("object/angvel", self._sensor(f"{ob}_angvel"), 0.2)
+        self._goal: ObsSlice | None = None
+        if self.cfg.obs_layout == "thesis":
+            self._goal = plan.block("goal/pose", 7)
+            self._goal_rel = plan.block("goal/object_to_goal_quat", 4)
+        self.extra_obs(plan)
+        dev = self.device
+        self.obs_plan = plan
+        self.obs_dim = plan.size
+        self.action_dim = C.ACTION_DIM
+        self._lin_cols = torch.as_tensor(plan.lin_cols, dtype=torch.long, device=dev)
+        self._lin_index = torch.as_tensor(plan.lin_index, dtype=torch.long, device=dev)
+        self._lin_scale = torch.as_tensor(plan.lin_scale, dtype=torch.float64, device=dev)
+        self._lin_offset = torch.as_tensor(plan.lin_offset, dtype=torch.float64, device=dev)
+        self._euler_cols = torch.as_tensor(np.concatenate([np.arange(s.start, s.stop) for s in euler]), device=dev)
+        self._last_cols = torch.as_tensor(np.concatenate([np.arange(s.start, s.stop) for s in last]), device=dev)
+        self._goal_pose_t = torch.as_tensor(self.goal_pose(), dtype=torch.float32, device=dev)
+
+    # ---- the VecEnv contract ----------------------------------------------------------------------------
+    def seed(self, seed: int) -> None:
+        """Re-seed the noise generator."""
+        self._seed = seed
+        self._gen.manual_seed(seed)
+
+    def reset(self) -> torch.Tensor:
+        """Reset every env to its start state; returns obs (N, obs_dim)."""
+        all_ids = torch.arange(self.num_envs, device=self.device)
+        self.global_step = 0
+        self._redraw_noise(all_ids)
+        self._reset_envs(all_ids)
+        src = self._source()
+        q = self._quantities(src)
+        self._obs = self._observe(src, q)
+        return self._obs.clone()
+
+    def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
+                                                    dict[str, Any]]:
+        """Apply actions (N, 52) in [-1, 1] for one control step; finished envs are reset automatically."""
+        a = torch.as_tensor(actions, dtype=torch.float32, device=self.device).clamp(-1.0, 1.0)
+        if self.global_step % self.cfg.noise_period == 0 or self.cfg.noise_kind == "white":
+            self._redraw_noise(None)
+        if self.cfg.action_noise[1] > 0:
+            a = (a + self._act_noise).clamp(-1.0, 1.0)
+        self._apply(a)
+        time_before = self.backend.field("time").clone()
+        self.backend.step(self.substeps)
+        self.global_step += 1
+        self.episode_step += 1
+        self.last_actions = a
+        src = self._source()
+        q = self._quantities(src)
+        bad = self._unstable(src, time_before)
+        obs = self._observe(src, q)
+        terms = self.reward_terms(q)
+        reward = R.total(terms).float()
+        success = self.success(q)
+        terminated = self.failure(q) & ~bad
+        truncated = (self.episode_step >= self.max_episode_steps) | bad
+        reward = torch.where(bad, torch.zeros_like(reward), reward)
+        info: dict[str, Any] = {
+            "success": success & ~bad,
+            "subtask_done": self.reach_done(q),
+            "reward_terms": {k: v.float() for k, v in terms.items()},
+            "nan_resets": bad,
+            "dist": q.dist.float(),
+        }
+        done = terminated | truncated
+        ids = done.nonzero().flatten()
+        if ids.numel():
+            final = obs.clone()
+            self._reset_envs(ids)
+            src = self._source()[ids]
+            obs[ids] = self._observe(src, self._quantities(src), ids)
+            info["final_obs"] = final
+        else:
+            info["final_obs"] = obs
+        self._obs = obs
+        return obs.clone(), reward, terminated, truncated, info
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: physics state, counters, last actions, noise and RNG."""
+        return {
+            "physics": self.backend.get_state(),
+            "episode_step": self.episode_step.clone(),
+            "global_step": self.global_step,
+            "last_actions": self.last_actions.clone(),
+            "obs_noise": self._obs_noise.clone(),
+            "act_noise": self._act_noise.clone(),
+            "rng": self._gen.get_state(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a `get_state` snapshot (the next observation is recomputed from it)."""
+        self.backend.set_state(state["physics"])
+        self.episode_step = state["episode_step"].clone().to(self.device)
+        self.global_step = int(state["global_step"])
+        self.last_actions = state["last_actions"].clone().to(self.device)
+        self._obs_noise = state["obs_noise"].clone().to(self.device)
+        self._act_noise = state["act_noise"].clone().to(self.device)
+        self._gen.set_state(state["rng"])
+        src = self._source()
+        self._obs = self._observe(src, self._quantities(src))
+
+    def observation(self) -> torch.Tensor:
+        """The current observation (N, obs_dim), without stepping."""
+        return self._obs.clone()
+
+    # ---- internals ----------------------------------------------------------------------------------------
+    def _apply(self, a: torch.Tensor) -> None:
+        b = self.backend
+        ctrl = b.field("ctrl")
+        ctrl[:, self._act_ids] = self._act_mid + self._act_half * a[:, self._joint_cols].double()
+        base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].double()
+        wrench = torch.cat([base[..., :3] * self._force_scale, base[..., 3:] * self._torque_scale], dim=-1)
+        b.field("xfrc_applied")[:, self._forearm_ids] = wrench
+
+    def _source(self) -> torch.Tensor:
+        b = self.backend
+        qfrc = b.field("qfrc_actuator") + b.field("qfrc_constraint")
+        return torch.cat([b.field("qpos"), b.field("qvel"), qfrc, b.field("sensordata")], dim=1)
+
+    def _quantities(self, src: torch.Tensor) -> Quantities:
+        tips = src[:, self._tip_idx]  # (n, 2, 5, 3)
+        handles = src[:, self._handle_idx]  # (n, 2, 3)
+        dist = R.fingertip_distance(tips, handles)
+        return Quantities(tips, handles, dist, src[:, self._obj_pos_idx], src[:, self._obj_quat_idx],
+                          self.extra_quantities(src))
+
+    def _observe(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
+        n = src.shape[0]
+        obs64 = torch.empty(n, self.obs_dim, dtype=torch.float64, device=self.device)
+        obs64[:, self._lin_cols] = src[:, self._lin_index] * self._lin_scale + self._lin_offset
+        obs64[:, self._euler_cols] = euler_xyz(src[:, self._forearm_quat_idx]).reshape(n, 6)
+        last = self.last_actions if ids is None else self.last_actions[ids]
+        obs64[:, self._last_cols] = last.double()
+        if self._goal is not None:
+            g = self._goal_pose_t.double()
+            obs64[:, self._goal.start : self._goal.stop] = g
+            obs64[:, self._goal_rel.start : self._goal_rel.stop] = quat_mul(q.obj_quat, quat_conj(g[3:]))
+        obs = obs64.float().clamp_(-self.cfg.clip_obs, self.cfg.clip_obs)
+        if self.cfg.obs_noise[1] > 0:
+            obs += self._obs_noise if ids is None else self._obs_noise[ids]
+        return obs
+
+    def _unstable(self, src: torch.Tensor, time_before: torch.Tensor) -> torch.Tensor:
+        # MuJoCo resets a diverging simulation itself (warning + time back to 0); catch that and explosions
+        rewound = self.backend.field("time") < time_before + 0.5 * self.substeps * self.cfg.timestep
+        qvel = src[:, self._nq : self._nq + self._nv]
+        wild = ~torch.isfinite(src).all(dim=1) | (qvel.abs().amax(dim=1) > self.cfg.explode_qvel)
+        return rewound | wild
+
+    def _reset_envs(self, ids: torch.Tensor) -> None:
+        n = ids.numel()
+        self.backend.reset(ids, self._qpos_home_t.expand(n, -1), torch.zeros(n, self._nv, dtype=torch.float64))
+        self.episode_step[ids] = 0
+        self.last_actions[ids] = 0.0
+        self.backend.field("xfrc_applied")[ids] = 0.0
+
+    def _redraw_noise(self, ids: torch.Tensor | None) -> None:
+        n = self.num_envs if ids is None else ids.numel()
+        for attr, (lo, hi), dim in (("_obs_noise", self.cfg.obs_noise, self.obs_dim),
+                                    ("_act_noise", self.cfg.action_noise, C.ACTION_DIM)):
+            if hi <= 0:
+                continue
+            mag = lo + (hi - lo) * torch.rand(n, dim, generator=self._gen)
+            sign = torch.randint(0, 2, (n, dim), generator=self._gen) * 2 - 1
+            val = (mag * sign).to(self.device)
+            if ids is None:
+                setattr(self, attr, val)
+            else:
+                getattr(self, attr)[ids] = val
+
+    # ---- introspection --------------------------------------------------------------------------------------
+    def obs_slice(self, name: str) -> slice:
+        """The observation columns of a named block, e.g. ``env.obs_slice("right/joint_pos")``."""
+        for s in self.obs_plan.slices:
+            if s.name == name:
+                return slice(s.start, s.stop)
+        raise KeyError(f"no observation block {name!r}; blocks: {[s.name for s in self.obs_plan.slices]}")
+
+    def render_data(self, env: int = 0) -> mujoco.MjData:
+        """One env's MjData with derived fields, for rendering."""
+        return self.backend.data(env)
+
+    @property
+    def hand_start_positions(self) -> np.ndarray:
+        """(2, 3) start positions of the hand mounts (right, left)."""
+        return np.stack([np.asarray(self.placements()[h].pos) for h in C.HANDS])
+
+
+def yaw(angle_deg: float) -> float:
+    """Degrees to radians, for readable task constants."""
+    return math.radians(angle_deg)

@@ -1,0 +1,91 @@
+"""Close the Door: swing both open leaves of a double door shut (thesis Sec. V-A-3, eq. 23).
+
+Variants (config ``variant``): ``inward`` (default; the leaves open towards the hands, which push them
+closed, the reference's easy DoorCloseInward) and ``outward`` (the leaves open away, the hands must pull the
+handle bars, the hard DoorCloseOutward). "Horizontal position" h of eq. 23 is the world y of the two handle
+points, which meet when the door is closed. Success: |h_rh - h_lh| < 0.5. Fails when a hand's eq. 20 distance
+reaches 1.5 m (inward) or 3 m (outward). 250 steps. 417 dims.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import mujoco
+import numpy as np
+import torch
+
+from dexteach.sim import objects, rig
+from dexteach.tasks import rewards as R
+from dexteach.tasks.base import BimanualTask, Quantities
+from dexteach.tasks.config import TaskConfig
+
+
+@dataclass
+class DoorConfig(TaskConfig):
+    """Close-the-door settings."""
+
+    variant: Literal["inward", "outward"] = "inward"
+    """``inward``: push the leaves closed; ``outward``: pull them closed by the handle bars."""
+
+
+class CloseDoor(BimanualTask):
+    """A fixed double door in the plane x = 0, both leaves open at 90 degrees; hands beside the handles."""
+
+    name = "close_door"
+    config_type = DoorConfig
+    episode_length = 250
+    transition_scale = 0.5
+    orientation_scale = 0.5
+    object_body = "door"
+    handle_sites = ("door_handle_right", "door_handle_left")
+    camera = ((1.7, -1.3, 1.6), (0.3, 0.0, 0.55))
+
+    @property
+    def outward(self) -> bool:
+        """Whether this is the outward (pull) variant."""
+        return self.cfg.variant == "outward"
+
+    @property
+    def reward_range(self) -> tuple[float, float]:  # type: ignore[override]
+        """Per-step reward bounds."""
+        if self.cfg.reward == "thesis":
+            return (-0.5, 3.0)
+        return (0.0, 7.0) if self.outward else (-1.0, 3.0)
+
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        """The door (no table)."""
+        objects.door(spec, opens_towards=-1.0 if self.outward else 1.0)
+
+    def placements(self) -> dict[str, rig.HandPlacement]:
+        """Inward: outside the open leaves, palms facing them; outward: in front of the door."""
+        if self.outward:
+            return {
+                "right": rig.HandPlacement((0.55, 0.2, 0.6), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+                "left": rig.HandPlacement((0.55, -0.2, 0.6), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            }
+        return {
+            "right": rig.HandPlacement((0.85, 0.56, 0.6), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.85, -0.56, 0.6), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+        }
+
+    def home_qpos(self, qpos0: np.ndarray) -> np.ndarray:
+        """Both leaves fully open (pi/2), as the reference resets them."""
+        for hand in ("right", "left"):
+            qpos0[self.model.jnt_qposadr[self.model.joint(f"door_hinge_{hand}").id]] = math.pi / 2
+        return qpos0
+
+    def reward_terms(self, q: Quantities) -> R.Terms:
+        """Eq. 23 (or the reference's gated two-hand version)."""
+        gap = q.handles[:, 0, 1] - q.handles[:, 1, 1]
+        return R.close_door(q.dist[:, 0], q.dist[:, 1], gap, self.cfg.reward, outward=self.outward)
+
+    def failure(self, q: Quantities) -> torch.Tensor:
+        """A hand strayed."""
+        return (q.dist >= (3.0 if self.outward else 1.5)).any(dim=-1)
+
+    def success(self, q: Quantities) -> torch.Tensor:
+        """The handle points are within 0.5 m of each other horizontally."""
+        return (q.handles[:, 0, 1] - q.handles[:, 1, 1]).abs() < 0.5

@@ -1,0 +1,60 @@
+"""Open the Scissor: spread the two handles of closed scissors (thesis Sec. V-A-2, eq. 22).
+
+The left hand holds the fixed half, the right hand pushes the moving half about the vertical hinge; the
+reward pays the hinge angle theta (closed -0.59 rad, limits [-0.597, 0.4]). Success: theta > -0.3 rad.
+Fails when a hand's eq. 20 distance reaches 1.75 m. 150 steps. 417 dims.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import torch
+
+from dexteach.sim import objects, rig
+from dexteach.tasks import rewards as R
+from dexteach.tasks.base import BimanualTask, Quantities
+
+TABLE_TOP = 0.6
+PIVOT = (-0.05, 0.0, TABLE_TOP + 0.006)
+
+
+class OpenScissors(BimanualTask):
+    """Scissors lying flat with their handles towards the two palm-down hands."""
+
+    name = "open_scissors"
+    episode_length = 150
+    object_body = "scissors"
+    handle_sites = ("scissors_handle_right", "scissors_handle_left")
+    reward_range = (-1.5, 6.95)
+
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        """Narrow table and the scissors."""
+        objects.table(spec, (0.5, 1.0), TABLE_TOP)
+        objects.scissors(spec, PIVOT)
+
+    def placements(self) -> dict[str, rig.HandPlacement]:
+        """Palms down over the handle rings."""
+        return {
+            "right": rig.HandPlacement((0.55, 0.12, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
+            "left": rig.HandPlacement((0.55, -0.12, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
+        }
+
+    def _resolve(self) -> None:
+        super()._resolve()
+        self._hinge_q = int(self.model.jnt_qposadr[self.model.joint("scissors_hinge").id])
+
+    def extra_quantities(self, src: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The hinge angle theta."""
+        return {"angle": src[:, self._hinge_q]}
+
+    def reward_terms(self, q: Quantities) -> R.Terms:
+        """Eq. 22 (or the reference's gated opening)."""
+        return R.open_scissors(q.dist[:, 0], q.dist[:, 1], q.extra["angle"], self.cfg.reward)
+
+    def failure(self, q: Quantities) -> torch.Tensor:
+        """A hand strayed: eq. 20 distance >= 1.75."""
+        return (q.dist >= 1.75).any(dim=-1)
+
+    def success(self, q: Quantities) -> torch.Tensor:
+        """Opened past -0.3 rad."""
+        return q.extra["angle"] > -0.3

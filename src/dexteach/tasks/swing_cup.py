@@ -1,0 +1,88 @@
+"""Swing the Cup: hold the two handles and turn the cup about the vertical (thesis Sec. V-A-4, eq. 24).
+
+The goal is the start orientation turned by 90 degrees about z (the thesis's text) or by 180 degrees (the
+reference code's goal, the default with ``reward="bidexhands"``); ``goal_angle_deg`` overrides either.
+rot = 2 asin(|xyz(q_cup * conj(q_goal))|). Success: rot < 0.785 rad. Fails when the cup falls (z <= 0.3 m).
+300 steps. 417 dims.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import torch
+
+from dexteach.sim import objects, rig
+from dexteach.sim.math import quat_angle_to
+from dexteach.tasks import rewards as R
+from dexteach.tasks.base import BimanualTask, Quantities
+from dexteach.tasks.config import TaskConfig
+
+TABLE_TOP = 0.6
+
+
+@dataclass
+class CupConfig(TaskConfig):
+    """Swing-the-cup settings."""
+
+    goal_angle_deg: float = 0.0
+    """Goal turn about z in degrees; 0 = 90 (thesis reward) or 180 (bidexhands reward)."""
+
+
+class SwingCup(BimanualTask):
+    """A two-handled mug on a small pedestal; the hands start beside the handles, palms facing each other."""
+
+    name = "swing_cup"
+    config_type = CupConfig
+    episode_length = 300
+    transition_scale = 0.1
+    orientation_scale = 0.1
+    object_body = "cup"
+    handle_sites = ("cup_handle_right", "cup_handle_left")
+    reward_range = (-3.0, 49.0)
+    camera = ((-0.55, -0.45, 1.0), (0.1, 0.0, 0.66))
+
+    @property
+    def goal_angle(self) -> float:
+        """The goal turn in radians."""
+        deg = self.cfg.goal_angle_deg or (90.0 if self.cfg.reward == "thesis" else 180.0)
+        return math.radians(deg)
+
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        """Pedestal table and cup."""
+        objects.table(spec, (0.3, 0.3), TABLE_TOP)
+        objects.cup(spec, (0.0, 0.0, TABLE_TOP))
+
+    def placements(self) -> dict[str, rig.HandPlacement]:
+        """Beside the handles, fingers towards -x, palms facing the cup."""
+        return {
+            "right": rig.HandPlacement((0.45, 0.15, 0.68), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.45, -0.15, 0.68), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+        }
+
+    def goal_pose(self) -> np.ndarray:
+        """Start position, start orientation turned by the goal angle about z."""
+        q = np.zeros(4)
+        turn = np.array([math.cos(self.goal_angle / 2), 0, 0, math.sin(self.goal_angle / 2)])
+        mujoco.mju_mulQuat(q, turn, self._home_obj_pose[3:])
+        return np.concatenate([self._home_obj_pose[:3], q])
+
+    def extra_quantities(self, src: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The remaining angle to the goal orientation."""
+        goal = torch.as_tensor(self.goal_pose()[3:], dtype=src.dtype, device=src.device)
+        return {"rot": quat_angle_to(src[:, self._obj_quat_idx], goal.expand(src.shape[0], 4))}
+
+    def reward_terms(self, q: Quantities) -> R.Terms:
+        """Eq. 24 (or the reference's gated orientation bonus)."""
+        return R.swing_cup(q.dist[:, 0], q.dist[:, 1], q.extra["rot"], self.cfg.reward)
+
+    def failure(self, q: Quantities) -> torch.Tensor:
+        """The cup fell off the pedestal."""
+        return q.obj_pos[:, 2] <= 0.3
+
+    def success(self, q: Quantities) -> torch.Tensor:
+        """Within 45 degrees of the goal orientation."""
+        return q.extra["rot"] < 0.785
