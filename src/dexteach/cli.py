@@ -18,6 +18,9 @@ COMMANDS: dict[str, str] = {
     "tasks": "dexteach.commands.sim:TasksCmd",
     "render": "dexteach.commands.sim:RenderCmd",
     "bench sim": "dexteach.commands.sim:BenchSimCmd",
+    "train": "dexteach.commands.train:TrainCmd",
+    "eval": "dexteach.commands.train:EvalCmd",
+    "teach-cmd": "dexteach.commands.train:TeachCmd",
 }
 
 

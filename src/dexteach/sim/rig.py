@@ -119,8 +119,8 @@ def new_scene(timestep: float = 1.0 / 120.0) -> mujoco.MjSpec:
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[8, 8])
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05], material="floor",
                    contype=COLLISION_BITS["world"], conaffinity=COLLISION_BITS["world"])
-    world.add_light(name="key", pos=[0.8, 0.0, 2.5], dir=[-0.3, 0.0, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                    diffuse=[0.7, 0.7, 0.7], castshadow=True)
+    world.add_light(name="key", pos=[0.8, 0.0, 2.5], dir=[-0.3, 0.0, -1.0],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7], castshadow=True)
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.65, 0.8], rgb2=[0.1, 0.12, 0.15],
                      width=256, height=256)

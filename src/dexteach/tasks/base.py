@@ -103,7 +103,7 @@ class BimanualTask(ABC):
     def placements(self) -> dict[str, rig.HandPlacement]:
         """Start poses of the two hand mounts."""
 
-    def add_sensors(self, spec: mujoco.MjSpec) -> None:
+    def add_sensors(self, spec: mujoco.MjSpec) -> None:  # noqa: B027 - optional hook
         """Extra sensors a task needs beyond the object pose and the two handle points."""
 
     def home_qpos(self, qpos0: np.ndarray) -> np.ndarray:
