@@ -45,6 +45,15 @@ class Backend(Protocol):
         """Reset envs ``ids`` to model defaults, write their qpos/qvel and make derived fields current."""
         ...
 
+    def reset_to_key(self, ids: torch.Tensor, key: int) -> None:
+        """Reset envs ``ids`` to keyframe ``key`` and make derived fields current."""
+        ...
+
+    def write_rows(self, ids: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
+        """Overwrite the state of envs ``ids`` with one state (a `get_state` row); derived fields stay stale
+        until the next step, which starts from it exactly as after a reset."""
+        ...
+
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of every env's full state."""
         ...
@@ -100,6 +109,18 @@ class CBackend:
         self._np["qpos"][idx] = qpos.cpu().numpy()
         self._np["qvel"][idx] = qvel.cpu().numpy()
         self._batch.forward(idx)
+
+    def reset_to_key(self, ids: torch.Tensor, key: int) -> None:
+        """Keyframe reset of ``ids`` with its forward pass, in one engine call (the cheapest reset)."""
+        idx = ids.cpu().numpy().astype(np.int64)
+        if idx.size:
+            self._batch.reset(idx, keyframe=key)
+
+    def write_rows(self, ids: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
+        """Plain array writes into the batch's state rows: no engine call."""
+        idx = ids.cpu().numpy()
+        for f in STATE_FIELDS:
+            self._np[f][idx] = rows[f]
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Copies of all state fields."""

@@ -26,6 +26,7 @@ from dexteach.sim.math import euler_xyz, quat_conj, quat_mul
 from dexteach.tasks import rewards as R
 from dexteach.tasks.config import TaskConfig
 from dexteach.tasks.observations import ObsPlan, ObsSlice
+from dexteach.threads import single_thread
 
 DT_REFERENCE = 1.0 / 60.0  # the reference scales base forces by its sim dt (1/60 s)
 
@@ -80,6 +81,10 @@ class BimanualTask(ABC):
         rig.add_camera(spec, "overview", *self.camera)
         self.spec = spec
         self.model: mujoco.MjModel = spec.compile()
+        self._qpos_home = self.home_qpos(self.model.qpos0.copy())
+        spec.add_key(name="home", qpos=self._qpos_home.tolist())
+        self.model = spec.compile()
+        self._home_key = self.model.key("home").id
         self.backend: Backend = self._make_backend(backend, device)
         self.device = self.backend.device
         self._resolve()
@@ -93,6 +98,8 @@ class BimanualTask(ABC):
         self._obs_noise = torch.zeros(n, self.obs_dim, device=dev)
         self._act_noise = torch.zeros(n, C.ACTION_DIM, device=dev)
         self._obs = torch.zeros(n, self.obs_dim, device=dev)
+        self._home_rows: dict[str, np.ndarray] | None = None
+        self._home_obs = torch.zeros(self.obs_dim, device=dev)
 
     # ---- what each task declares -------------------------------------------------------------------------
     @abstractmethod
@@ -193,8 +200,6 @@ class BimanualTask(ABC):
         self._obj_quat_idx = t(self._sensor(f"{self.object_body}_quat"), torch.long)
         self._forearm_quat_idx = t(np.stack([self._sensor(f"{C.name(h, 'forearm')}_quat") for h in C.HANDS]),
                                    torch.long)
-        # reset configuration
-        self._qpos_home = self.home_qpos(m.qpos0.copy())
         d = mujoco.MjData(m)
         d.qpos[:] = self._qpos_home
         mujoco.mj_kinematics(m, d)
@@ -233,12 +238,10 @@ class BimanualTask(ABC):
         self.obs_plan = plan
         self.obs_dim = plan.size
         self.action_dim = C.ACTION_DIM
-        self._lin_cols = torch.as_tensor(plan.lin_cols, dtype=torch.long, device=dev)
-        self._lin_index = torch.as_tensor(plan.lin_index, dtype=torch.long, device=dev)
-        self._lin_scale = torch.as_tensor(plan.lin_scale, dtype=torch.float64, device=dev)
-        self._lin_offset = torch.as_tensor(plan.lin_offset, dtype=torch.float64, device=dev)
-        self._euler_cols = torch.as_tensor(np.concatenate([np.arange(s.start, s.stop) for s in euler]), device=dev)
-        self._last_cols = torch.as_tensor(np.concatenate([np.arange(s.start, s.stop) for s in last]), device=dev)
+        index, scale, offset = plan.finalize(self._sd_base + self.model.nsensordata)
+        self._obs_index = torch.as_tensor(index, dtype=torch.long, device=dev)
+        self._obs_scale = torch.as_tensor(scale, dtype=torch.float64, device=dev)
+        self._obs_offset = torch.as_tensor(offset, dtype=torch.float64, device=dev)
         self._goal_pose_t = torch.as_tensor(self.goal_pose(), dtype=torch.float32, device=dev)
 
     # ---- the VecEnv contract ----------------------------------------------------------------------------
@@ -249,18 +252,34 @@ class BimanualTask(ABC):
 
     def reset(self) -> torch.Tensor:
         """Reset every env to its start state; returns obs (N, obs_dim)."""
+        with single_thread():
+            return self._reset_all()
+
+    def _reset_all(self) -> torch.Tensor:
         all_ids = torch.arange(self.num_envs, device=self.device)
         self.global_step = 0
         self._redraw_noise(all_ids)
-        self._reset_envs(all_ids)
-        src = self._source()
-        q = self._quantities(src)
-        self._obs = self._observe(src, q)
+        if self._home_rows is None:  # first reset: a real keyframe reset, then remember its state and obs
+            self.backend.reset_to_key(all_ids, self._home_key)
+            self._home_rows = {k: v[0].copy() for k, v in self.backend.get_state().items()}
+            self.episode_step.zero_()
+            self.last_actions.zero_()
+            src = self._source()
+            self._obs = self._observe(src, self._quantities(src))
+            self._home_obs = self._observe_clean(src[:1], self._quantities(src[:1]), all_ids[:1])[0]
+        else:
+            self._reset_envs(all_ids)
+            self._obs = self._reset_obs(all_ids)
         return self._obs.clone()
 
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
                                                     dict[str, Any]]:
         """Apply actions (N, 52) in [-1, 1] for one control step; finished envs are reset automatically."""
+        with single_thread():
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
+                                                     dict[str, Any]]:
         a = torch.as_tensor(actions, dtype=torch.float32, device=self.device).clamp(-1.0, 1.0)
         if self.global_step % self.cfg.noise_period == 0 or self.cfg.noise_kind == "white":
             self._redraw_noise(None)
@@ -294,8 +313,7 @@ class BimanualTask(ABC):
         if ids.numel():
             final = obs.clone()
             self._reset_envs(ids)
-            src = self._source()[ids]
-            obs[ids] = self._observe(src, self._quantities(src), ids)
+            obs[ids] = self._reset_obs(ids)
             info["final_obs"] = final
         else:
             info["final_obs"] = obs
@@ -352,34 +370,42 @@ class BimanualTask(ABC):
                           self.extra_quantities(src))
 
     def _observe(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
-        n = src.shape[0]
-        obs64 = torch.empty(n, self.obs_dim, dtype=torch.float64, device=self.device)
-        obs64[:, self._lin_cols] = src[:, self._lin_index] * self._lin_scale + self._lin_offset
-        obs64[:, self._euler_cols] = euler_xyz(src[:, self._forearm_quat_idx]).reshape(n, 6)
-        last = self.last_actions if ids is None else self.last_actions[ids]
-        obs64[:, self._last_cols] = last.double()
-        if self._goal is not None:
-            g = self._goal_pose_t.double()
-            obs64[:, self._goal.start : self._goal.stop] = g
-            obs64[:, self._goal_rel.start : self._goal_rel.stop] = quat_mul(q.obj_quat, quat_conj(g[3:]))
-        obs = obs64.float().clamp_(-self.cfg.clip_obs, self.cfg.clip_obs)
+        obs = self._observe_clean(src, q, ids)
         if self.cfg.obs_noise[1] > 0:
             obs += self._obs_noise if ids is None else self._obs_noise[ids]
         return obs
+
+    def _reset_obs(self, ids: torch.Tensor) -> torch.Tensor:
+        """Observation right after a reset: the cached start observation plus each env's noise."""
+        obs = self._home_obs.expand(ids.numel(), -1).clone()
+        if self.cfg.obs_noise[1] > 0:
+            obs += self._obs_noise[ids]
+        return obs
+
+    def _observe_clean(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
+        n = src.shape[0]
+        last = (self.last_actions if ids is None else self.last_actions[ids]).double().view(n, 2, -1)
+        euler = euler_xyz(src[:, self._forearm_quat_idx])  # (n, 2, 3)
+        parts = [src, torch.cat([euler, last], dim=-1).view(n, -1)]  # computed blocks in declaration order
+        if self._goal is not None:
+            g = self._goal_pose_t.double().expand(n, 7)
+            parts += [g, quat_mul(q.obj_quat, quat_conj(g[:, 3:]))]
+        row = torch.cat(parts, dim=1)
+        obs = (row[:, self._obs_index] * self._obs_scale + self._obs_offset).float()
+        return obs.clamp_(-self.cfg.clip_obs, self.cfg.clip_obs)
 
     def _unstable(self, src: torch.Tensor, time_before: torch.Tensor) -> torch.Tensor:
         # MuJoCo resets a diverging simulation itself (warning + time back to 0); catch that and explosions
         rewound = self.backend.field("time") < time_before + 0.5 * self.substeps * self.cfg.timestep
         qvel = src[:, self._nq : self._nq + self._nv]
-        wild = ~torch.isfinite(src).all(dim=1) | (qvel.abs().amax(dim=1) > self.cfg.explode_qvel)
+        wild = ~(qvel.abs().amax(dim=1) <= self.cfg.explode_qvel)  # also true for NaN
         return rewound | wild
 
     def _reset_envs(self, ids: torch.Tensor) -> None:
-        n = ids.numel()
-        self.backend.reset(ids, self._qpos_home_t.expand(n, -1), torch.zeros(n, self._nv, dtype=torch.float64))
+        # the start state is always the same: write its rows instead of asking the engine to reset
+        self.backend.write_rows(ids, self._home_rows)
         self.episode_step[ids] = 0
         self.last_actions[ids] = 0.0
-        self.backend.field("xfrc_applied")[ids] = 0.0
 
     def _redraw_noise(self, ids: torch.Tensor | None) -> None:
         n = self.num_envs if ids is None else ids.numel()

@@ -7,9 +7,10 @@ angvel), 5 fingertip force/torque x 10, the hand centre, the forearm orientation
 (two handle points -> 417, or bucket and cube poses -> 425). The ``thesis`` layout inserts the goal pose (7)
 and the object-to-goal quaternion (4) after the object block (-> 428).
 
-Almost every entry is ``source[:, index] * scale + offset`` of one concatenated row
-``[qpos | qvel | joint forces | sensordata]``, so the plan is an index, a scale and an offset vector; the few
-non-linear entries (Euler angles, last actions, goal difference) are written separately.
+Every entry is ``source[:, index] * scale + offset`` of one concatenated row
+``[qpos | qvel | joint forces | sensordata | computed blocks]``, so the whole observation is one gather and
+one multiply-add; the few non-linear blocks (Euler angles, last actions, goal entries) are computed by the task
+and appended to the row in the order they were declared.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class ObsPlan:
     lin_scale: list[float] = field(default_factory=list)
     lin_offset: list[float] = field(default_factory=list)
     size: int = 0
+    n_computed: int = 0
 
     def linear(self, name: str, index: np.ndarray, scale: float | np.ndarray = 1.0,
                offset: float | np.ndarray = 0.0) -> None:
@@ -56,8 +58,20 @@ class ObsPlan:
         self._add(name, n)
 
     def block(self, name: str, n: int) -> ObsSlice:
-        """Append a block the task writes itself; returns its slice."""
+        """Append a block the task computes itself (appended to the source row in declaration order)."""
+        self.lin_cols += list(range(self.size, self.size + n))
+        self.lin_index += [-(self.n_computed + i + 1) for i in range(n)]  # resolved in finalize()
+        self.lin_scale += [1.0] * n
+        self.lin_offset += [0.0] * n
+        self.n_computed += n
         return self._add(name, n)
+
+    def finalize(self, source_width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(index, scale, offset) per observation column, computed blocks placed after ``source_width``."""
+        order = np.argsort(self.lin_cols)
+        index = np.asarray(self.lin_index)[order]
+        index = np.where(index < 0, source_width - index - 1, index)
+        return index, np.asarray(self.lin_scale)[order], np.asarray(self.lin_offset)[order]
 
     def _add(self, name: str, n: int) -> ObsSlice:
         s = ObsSlice(name, self.size, self.size + n)

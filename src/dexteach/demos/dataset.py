@@ -1,0 +1,262 @@
+"""`DemoDataset`: the episodes of one task plus their metadata, and its Minari-compatible HDF5 file.
+
+File layout (that of Minari's ``main_data.hdf5``, so Minari's HDF5 storage reads it; see `export_minari` for a
+full Minari dataset folder):
+
+- ``episode_<i>/`` with attrs ``id``, ``total_steps``, ``seed`` (if any) and ``dexteach`` (JSON episode attrs);
+  datasets ``observations`` (T+1, D), ``actions`` (T, A), ``rewards``, ``terminations``, ``truncations`` (T,);
+- ``episode_<i>/infos/``: ``actions_raw`` (T, A), ``states`` (T+1, S), ``success``, ``subtask``, ``timestamps``
+  (T,), ``hand_joints`` (T, 2, 26, 3), ``hand_valid`` (T, 2, 26), ``palm`` (T, 2, 7);
+- root attr ``dexteach``: JSON metadata (format, task, obs_dim, action_dim, subtasks, config, retargeter,
+  git_commit, filter, num_episodes).
+
+Subtask splits never copy data: `subtask_segments` returns contiguous step ranges whose arrays are views.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dexteach.demos.episode import ATTRS, Episode
+from dexteach.demos.filters import FilterConfig, filter_actions
+from dexteach.errors import DexteachError
+
+FORMAT = "dexteach-demos/1"
+_INFOS = ("actions_raw", "states", "success", "subtask", "timestamps", "hand_joints", "hand_valid", "palm")
+_MAIN = {"observations": "obs", "actions": "actions", "rewards": "rewards", "terminations": "terminations",
+         "truncations": "truncations"}
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Steps ``[start, stop)`` of episode ``episode``; its arrays are views into that episode."""
+
+    episode: Episode
+    index: int
+    start: int
+    stop: int
+
+    @property
+    def obs(self) -> np.ndarray:
+        """(n, D) observations at the segment's steps (a view)."""
+        return self.episode.obs[self.start:self.stop]
+
+    @property
+    def actions(self) -> np.ndarray:
+        """(n, A) actions (a view)."""
+        return self.episode.actions[self.start:self.stop]
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """(n,) rewards (a view)."""
+        return self.episode.rewards[self.start:self.stop]
+
+
+def git_commit(cwd: str | os.PathLike | None = None) -> str:
+    """The current git commit of ``cwd`` (or ``""`` outside a repository)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+class DemoDataset:
+    """Demonstrations of one task; the BC / RL code only sees this (no file-format library leaks out)."""
+
+    def __init__(self, episodes: list[Episode], task: str, subtasks: tuple[str, ...] | list[str] = (),
+                 config: dict | None = None, retargeter: str = "", git_commit: str = "",
+                 filter_params: dict | None = None, obs_dim: int | None = None, action_dim: int | None = None):
+        self.episodes = list(episodes)
+        self.task = task
+        self.subtasks = tuple(subtasks)
+        self.config = dict(config or {})
+        self.retargeter = retargeter
+        self.git_commit = git_commit
+        self.filter_params = filter_params
+        first = self.episodes[0] if self.episodes else None
+        self.obs_dim = int(obs_dim if obs_dim is not None else first.obs.shape[1] if first else 0)
+        self.action_dim = int(action_dim if action_dim is not None else first.actions.shape[1] if first else 0)
+        for i, ep in enumerate(self.episodes):
+            if ep.obs.shape[1] != self.obs_dim or ep.actions.shape[1] != self.action_dim:
+                raise DexteachError(f"episode {i} has obs/action dims {ep.obs.shape[1]}/{ep.actions.shape[1]}, "
+                                    f"dataset has {self.obs_dim}/{self.action_dim}")
+            if self.subtasks and ep.subtask.size and (ep.subtask.min() < 0 or ep.subtask.max() >= len(self.subtasks)):
+                raise DexteachError(f"episode {i} has subtask labels outside 0..{len(self.subtasks) - 1}")
+
+    @property
+    def num_episodes(self) -> int:
+        """Number of episodes."""
+        return len(self.episodes)
+
+    def metadata(self) -> dict:
+        """The file-level metadata (JSON-able)."""
+        return {"format": FORMAT, "task": self.task, "obs_dim": self.obs_dim, "action_dim": self.action_dim,
+                "subtasks": list(self.subtasks), "config": self.config, "retargeter": self.retargeter,
+                "git_commit": self.git_commit, "filter": self.filter_params, "num_episodes": self.num_episodes}
+
+    # ---- subtask splits (no copies)
+    def subtask_masks(self, subtask: int) -> list[np.ndarray]:
+        """Per episode, the (T,) boolean mask of the steps labelled ``subtask``."""
+        return [ep.subtask == subtask for ep in self.episodes]
+
+    def subtask_segments(self, subtask: int | None = None) -> list[Segment]:
+        """Contiguous runs of steps labelled ``subtask`` (None = whole episodes), as view-backed segments."""
+        segs = []
+        for i, ep in enumerate(self.episodes):
+            if subtask is None:
+                segs.append(Segment(ep, i, 0, ep.num_steps))
+                continue
+            m = np.concatenate([[False], ep.subtask == subtask, [False]]).astype(np.int8)
+            edges = np.flatnonzero(np.diff(m))
+            segs += [Segment(ep, i, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+        return segs
+
+    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(obs float32 [M, obs_dim], actions float32 [M, action_dim]) over the steps of ``subtask`` (None = all).
+
+        ``obs`` is the observation the action was taken in (obs[:-1] rows); ``filtered=False`` gives actions_raw.
+        """
+        segs = self.subtask_segments(subtask)
+        if not segs:
+            return np.zeros((0, self.obs_dim), np.float32), np.zeros((0, self.action_dim), np.float32)
+        obs = np.concatenate([s.obs for s in segs]).astype(np.float32, copy=False)
+        src = "actions" if filtered else "actions_raw"
+        act = np.concatenate([getattr(s.episode, src)[s.start:s.stop] for s in segs]).astype(np.float32, copy=False)
+        return obs, act
+
+    def _with_subtask(self, subtask: int) -> list[tuple[Episode, np.ndarray]]:
+        return [(ep, m) for ep, m in zip(self.episodes, self.subtask_masks(subtask), strict=True) if m.any()]
+
+    def subtask_returns(self, subtask: int) -> np.ndarray:
+        """Per demo containing ``subtask``: the sum of its rewards over that subtask's steps (float64)."""
+        return np.array([float(ep.rewards[m].sum(dtype=np.float64)) for ep, m in self._with_subtask(subtask)])
+
+    def subtask_lengths(self, subtask: int) -> np.ndarray:
+        """Per demo containing ``subtask`` (same order as `subtask_returns`): its number of steps."""
+        return np.array([int(m.sum()) for _, m in self._with_subtask(subtask)], dtype=int)
+
+    def filtered(self, config: FilterConfig | None = None) -> DemoDataset:
+        """A new dataset whose ``actions`` are eq 15-16 applied to ``actions_raw`` (raw arrays are shared)."""
+        config = config or FilterConfig()
+        eps = [ep.with_actions(filter_actions(ep.actions_raw, config, ep.obs)) for ep in self.episodes]
+        return DemoDataset(eps, self.task, self.subtasks, self.config, self.retargeter, self.git_commit,
+                           config.to_dict(), self.obs_dim, self.action_dim)
+
+
+def _write(f, dataset: DemoDataset) -> None:
+    f.attrs["dexteach"] = json.dumps(dataset.metadata())
+    for i, ep in enumerate(dataset.episodes):
+        g = f.create_group(f"episode_{i}")
+        g.attrs["id"] = i
+        g.attrs["total_steps"] = ep.num_steps
+        if ep.seed is not None:
+            g.attrs["seed"] = int(ep.seed)
+        g.attrs["dexteach"] = json.dumps(ep.attrs())
+        for key, name in _MAIN.items():
+            g.create_dataset(key, data=getattr(ep, name))
+        infos = g.create_group("infos")
+        for name in _INFOS:
+            infos.create_dataset(name, data=getattr(ep, name))
+
+
+def save_demos(dataset: DemoDataset, path: str | os.PathLike) -> Path:
+    """Write ``dataset`` to ``path`` atomically (a temp file in the same folder, then ``os.replace``)."""
+    import h5py
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            _write(f, dataset)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _read_episode(g) -> Episode:
+    infos = g["infos"]
+    arrays = {name: g[key][()] for key, name in _MAIN.items()}
+    arrays |= {name: infos[name][()] for name in _INFOS}
+    attrs = json.loads(g.attrs["dexteach"]) if "dexteach" in g.attrs else {}
+    kw = {k: attrs[k] for k in ATTRS if k in attrs}
+    return Episode(**arrays, **kw, extra=attrs.get("extra", {}))
+
+
+def load_demos(path: str | os.PathLike, expect_task: str | None = None) -> DemoDataset:
+    """Read a file written by `save_demos` (or `export_minari`); one clear `DexteachError` for bad files."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise DexteachError(f"demo file not found: {path}")
+    try:
+        with h5py.File(path, "r") as f:
+            if "dexteach" not in f.attrs:
+                raise DexteachError(f"{path} is not a dexteach demo file (no 'dexteach' metadata attribute)")
+            meta = json.loads(f.attrs["dexteach"])
+            if meta.get("format") != FORMAT:
+                raise DexteachError(f"{path} has demo format {meta.get('format')!r}, expected {FORMAT!r}")
+            if expect_task is not None and meta.get("task") != expect_task:
+                raise DexteachError(f"{path} holds demos for task {meta.get('task')!r}, expected {expect_task!r}")
+            n = int(meta["num_episodes"])
+            episodes = [_read_episode(f[f"episode_{i}"]) for i in range(n)]
+    except DexteachError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise DexteachError(f"cannot read demo file {path} (truncated or corrupt?): {exc}") from None
+    return DemoDataset(episodes, meta["task"], meta.get("subtasks", ()), meta.get("config"),
+                       meta.get("retargeter", ""), meta.get("git_commit", ""), meta.get("filter"),
+                       meta.get("obs_dim"), meta.get("action_dim"))
+
+
+def export_minari(dataset: DemoDataset, dataset_id: str, description: str = "", author: str = "dexteach",
+                  author_email: str = "unknown"):
+    """Create a real Minari dataset (``$MINARI_DATASETS_PATH/<id>/data/main_data.hdf5``); returns it.
+
+    Uses ``create_dataset_from_buffers(env=None, ...)`` with explicit Box spaces; our side channels go into
+    ``infos`` (always a dict, never None: Minari's HDF5 loader breaks on ``infos=None``). Our metadata is added to
+    the file afterwards, so `load_demos` reads the exported file too.
+    """
+    import h5py
+    import minari
+    from gymnasium.spaces import Box
+    from minari.data_collector import EpisodeBuffer
+
+    buffers = [
+        EpisodeBuffer(id=i, seed=ep.seed, observations=ep.obs, actions=ep.actions, rewards=ep.rewards,
+                      terminations=ep.terminations, truncations=ep.truncations,
+                      infos={name: getattr(ep, name) for name in _INFOS})
+        for i, ep in enumerate(dataset.episodes)
+    ]
+    obs_space = Box(-np.inf, np.inf, (dataset.obs_dim,), np.float32)
+    act_space = Box(-1.0, 1.0, (dataset.action_dim,), np.float32)
+    try:
+        with warnings.catch_warnings():  # env=None: Minari warns that there is no env spec / eval env
+            warnings.filterwarnings("ignore", message=".*(eval_env|env_spec).*", category=UserWarning)
+            ds = minari.create_dataset_from_buffers(
+                dataset_id, buffers, env=None, observation_space=obs_space, action_space=act_space,
+                algorithm_name="human-teleop", author=author, author_email=author_email,
+                code_permalink=f"git:{dataset.git_commit or 'unknown'}",
+                description=description or f"dexteach {dataset.task}",
+                requirements=["mujoco==4.0.1"], data_format="hdf5")
+    except ValueError as exc:
+        raise DexteachError(f"cannot export Minari dataset {dataset_id!r}: {exc}") from None
+    main = Path(ds.storage.data_path) / "main_data.hdf5"
+    with h5py.File(main, "a") as f:
+        f.attrs["dexteach"] = json.dumps(dataset.metadata())
+        for i, ep in enumerate(dataset.episodes):
+            f[f"episode_{i}"].attrs["dexteach"] = json.dumps(ep.attrs())
+    return ds

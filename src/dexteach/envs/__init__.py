@@ -1,0 +1,1 @@
+"""Adapters from the batched tasks to other env APIs (Gymnasium)."""

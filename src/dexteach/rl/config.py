@@ -1,0 +1,220 @@
+"""Typed configuration of the learning engine: one source of defaults, two presets.
+
+Every field has an attribute docstring (tyro shows it as ``--help`` text). The defaults are the IBC-RL thesis
+values (Table II) completed by the reference PPO (Bi-DexHands ``cfg/ppo/config.yaml``); ``thesis()`` returns
+them unchanged, ``small()`` shrinks the networks and the env count for laptops and CI. Hyper-parameters the
+thesis leaves open (n_e, n'_e, N, M, w_p) have documented defaults here:
+
+- ``BCConfig.epochs`` (n_e) = 10 and ``BCConfig.replay_epochs`` (n'_e) = 3: few passes, so the actor only
+  picks up the general direction of the imperfect demos (eq 17's epoch cap is the anti-overfitting mechanism);
+- ``TrainConfig.episode_window`` (N, length of R_e) = 100: the reference runner's reward buffer length;
+- ``StuckConfig.window`` (M, length of R_u) = 100 iterations (2.5 % of the 4000-iteration budget; the thesis
+  reports recoveries within 100-200 iterations after a replay);
+- ``CurriculumConfig.weight`` (w_p) = 0.7 for every subtask.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+Method = Literal["ppo", "warm-start", "ibc-rl"]
+
+
+@dataclass
+class PolicyConfig:
+    """Actor and critic networks (separate MLPs) and the Gaussian action noise."""
+
+    actor_hidden: tuple[int, ...] = (1024, 1024, 512)
+    """Hidden layer sizes of the actor MLP (H_p in Table II)."""
+    critic_hidden: tuple[int, ...] = (1024, 1024, 512)
+    """Hidden layer sizes of the critic MLP (H_v in Table II)."""
+    activation: Literal["elu", "relu", "tanh"] = "elu"
+    """Activation between hidden layers (F_a in Table II)."""
+    init_std: float = 0.8
+    """Initial action std; the state-independent learned log-std starts at log(init_std)."""
+    orthogonal_init: bool = True
+    """Orthogonal init with gains sqrt(2) (hidden), 0.01 (actor output), 1.0 (critic output), zero biases."""
+
+
+@dataclass
+class PPOConfig:
+    """Clipped PPO (eq 8) with GAE (eq 5-7); ``mode`` picks clean or reference-compatible details."""
+
+    mode: Literal["default", "reference"] = "default"
+    """'default': std = exp(log_std), shuffled minibatches, timeouts bootstrapped with V(final_obs).
+    'reference': the Bi-DexHands quirks: std = exp(log_std)^2 while the adaptive-LR KL assumes exp(log_std),
+    sequential minibatches, timeouts treated as terminal."""
+    gamma: float = 0.96
+    """Discount rate (Table II)."""
+    lam: float = 0.95
+    """GAE lambda."""
+    learning_rate: float = 3e-4
+    """Initial Adam learning rate (Table II); adapted per minibatch when schedule='adaptive'."""
+    num_steps: int = 8
+    """Env steps per env between updates (n_s, Table II)."""
+    num_minibatches: int = 4
+    """Minibatches per epoch (n_m, Table II)."""
+    num_epochs: int = 5
+    """Passes over the rollout per update."""
+    clip: float = 0.2
+    """Ratio clip range epsilon (Table II)."""
+    value_coef: float = 2.0
+    """Weight of the value loss."""
+    entropy_coef: float = 0.0
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip over actor, critic and log-std."""
+    value_clip: float | None = None
+    """Clip range of the value prediction around the old value; None disables value clipping (reference)."""
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    """'adaptive': per minibatch, lr /= lr_factor if KL > 2 desired_kl, lr *= lr_factor if KL < desired_kl
+/ 2."""
+    desired_kl: float = 0.016
+    """Target KL of the adaptive learning-rate schedule."""
+    lr_factor: float = 1.5
+    """Multiplicative step of the adaptive schedule."""
+    lr_min: float = 1e-5
+    """Lower bound of the adaptive learning rate."""
+    lr_max: float = 1e-2
+    """Upper bound of the adaptive learning rate."""
+    normalize_advantages: bool = True
+    """Normalise advantages over the whole batch (mean 0, std 1) before the epochs."""
+
+    @property
+    def squared_std(self) -> bool:
+        """Whether the effective std is exp(log_std)^2 (reference quirk 1)."""
+        return self.mode == "reference"
+
+    @property
+    def shuffle(self) -> bool:
+        """Whether minibatches are random permutations (else contiguous sequential chunks)."""
+        return self.mode != "reference"
+
+    @property
+    def bootstrap_timeouts(self) -> bool:
+        """Whether truncated steps get reward += gamma * V(final_obs) (else timeouts are terminal)."""
+        return self.mode != "reference"
+
+
+@dataclass
+class BCConfig:
+    """Behaviour cloning (eq 17): MSE between the actor's mean action and the demo action."""
+
+    epochs: int = 10
+    """n_e: epochs over D^i at the start of a subtask (and over all demos for warm-start)."""
+    replay_epochs: int = 3
+    """n'_e < n_e: epochs over D_m^i when learning is stuck or the teacher asks for a replay."""
+    minibatch_size: int = 256
+    """Demo pairs per gradient step."""
+    learning_rate: float = 1e-3
+    """Learning rate of BC's own Adam (optimizer='own')."""
+    optimizer: Literal["own", "ppo"] = "own"
+    """'own': a separate Adam over the actor (state kept across BC phases); 'ppo': reuse PPO's Adam and lr."""
+
+
+@dataclass
+class CurriculumConfig:
+    """Subtask schedule (eq 14): move from subtask i to i+1 when r_bar >= r_thre^i."""
+
+    weight: tuple[float, ...] = (0.7,)
+    """w_p^i in [0, 1], one per subtask or a single value for all."""
+    human_returns: tuple[float, ...] | None = None
+    """Override r_h^i (episode-return units, one per subtask); None derives it from the demos."""
+    thresholds: tuple[float, ...] | None = None
+    """Override the thresholds r_thre^i (episode-return units); wins over weight and human_returns."""
+    on_missing_demos: Literal["wait", "continue"] = "wait"
+    """When a subtask has no demos: 'wait' for teach-cmd add-demos/continue, or 'continue' without BC."""
+
+
+@dataclass
+class StuckConfig:
+    """Stuck detection (eq 18-19) and active demo replay on D_m^i."""
+
+    enabled: bool = True
+    """Replay demos when r_bar has not increased for `window` iterations."""
+    window: int = 100
+    """M: length of R_u (one r_bar per iteration). Cleared after each replay and at each subtask switch."""
+
+
+@dataclass
+class LogConfig:
+    """Progress bar, TensorBoard and checkpoint cadence."""
+
+    progress: bool = True
+    """Show a tqdm progress bar (iteration, steps/s, mean reward, subtask)."""
+    tensorboard: bool = True
+    """Write TensorBoard scalars to RUN_DIR/tb."""
+    save_interval: int = 50
+    """Write RUN_DIR/checkpoint.pt every this many iterations (and at the end)."""
+    poll_seconds: float = 0.5
+    """Sleep between polls of the command channel while paused or waiting for demos."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run needs besides the env and the demos."""
+
+    task: str = "toy"
+    """Task name (checked against the demos' task)."""
+    method: Method = "ibc-rl"
+    """'ppo' (no demos), 'warm-start' (BC on all demos, then PPO) or 'ibc-rl' (subtasks, BC, replay)."""
+    seed: int = 0
+    """Seed of torch, numpy, random and the env."""
+    iterations: int = 4000
+    """Total PPO iterations (N_it, Table II)."""
+    num_envs: int = 512
+    """Parallel envs."""
+    device: str = "cpu"
+    """Torch device of the env and the learner."""
+    torch_threads: int = 2
+    """Intra-op torch threads (never more than free cores)."""
+    episode_window: int = 100
+    """N: number of recent episode returns in R_e whose mean is r_bar (eq 18)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments for the env factory."""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    stuck: StuckConfig = field(default_factory=StuckConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+
+
+def thesis() -> TrainConfig:
+    """Table II + reference PPO: [1024,1024,512] ELU, 512 envs, 4000 iterations."""
+    return TrainConfig()
+
+
+def small() -> TrainConfig:
+    """Laptop / CI preset: [256,256,128] networks and 64 envs, otherwise the thesis values."""
+    cfg = TrainConfig(num_envs=64)
+    cfg.policy.actor_hidden = (256, 256, 128)
+    cfg.policy.critic_hidden = (256, 256, 128)
+    return cfg
+
+
+PRESETS = {"thesis": thesis, "small": small}
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as JSON-ready nested dicts (tuples become lists)."""
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(cls: type, data: dict[str, Any]) -> Any:
+    """Rebuild a (nested) config dataclass from `to_dict` output; unknown keys are ignored."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value, hint = data[f.name], hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            value = from_dict(hint, value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)

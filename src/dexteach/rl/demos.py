@@ -1,0 +1,180 @@
+"""What the learner needs from demonstrations, an in-memory implementation and a tiny ``.npz`` format.
+
+`DemoData` is the interface of ``dexteach.demos.DemoDataset`` that the learner uses; anything with it works.
+`ArrayDemos` implements it from per-step arrays (obs, actions, subtask, episode, reward) and is what the
+``.npz`` loader returns. The npz format: arrays ``obs`` (M, obs_dim) float32, ``actions`` (M, action_dim)
+float32, ``subtask`` (M,) int (subtask index of each step), ``episode`` (M,) int (demo id of each step),
+optional ``reward`` (M,) float and optional scalars/arrays ``task`` (str) and ``subtasks`` (str names). The
+``filtered`` flag of `ArrayDemos.arrays` is accepted and ignored (npz files hold one version of the actions).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from dexteach.errors import DexteachError
+
+
+@runtime_checkable
+class DemoData(Protocol):
+    """Demonstrations segmented into subtasks (see ``dexteach.demos.DemoDataset``)."""
+
+    task: str
+    obs_dim: int
+    action_dim: int
+    subtasks: tuple[str, ...]
+    num_episodes: int
+
+    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def subtask_returns(self, subtask: int) -> np.ndarray: ...
+
+    def subtask_lengths(self, subtask: int) -> np.ndarray: ...
+
+
+class ArrayDemos:
+    """`DemoData` over per-step arrays held in memory."""
+
+    def __init__(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        subtask: np.ndarray,
+        episode: np.ndarray,
+        reward: np.ndarray | None = None,
+        task: str = "",
+        subtasks: tuple[str, ...] = (),
+    ):
+        self.obs = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
+        self.actions = np.asarray(actions, dtype=np.float32).reshape(len(actions), -1)
+        self.subtask = np.asarray(subtask, dtype=np.int64).reshape(-1)
+        self.episode = np.asarray(episode, dtype=np.int64).reshape(-1)
+        self.reward = None if reward is None else np.asarray(reward, dtype=np.float64).reshape(-1)
+        n = len(self.obs)
+        if not (len(self.actions) == len(self.subtask) == len(self.episode) == n):
+            raise DexteachError("demo arrays obs/actions/subtask/episode must have the same length")
+        if self.reward is not None and len(self.reward) != n:
+            raise DexteachError("demo array 'reward' must have one entry per step")
+        self.task, self.subtasks = str(task), tuple(str(s) for s in subtasks)
+        self.obs_dim, self.action_dim = self.obs.shape[1], self.actions.shape[1]
+        self._episodes = np.unique(self.episode)
+        self.num_episodes = len(self._episodes)
+
+    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(obs, actions) of every step, or of the steps labelled `subtask`."""
+        if subtask is None:
+            return self.obs, self.actions
+        m = self.subtask == subtask
+        return self.obs[m], self.actions[m]
+
+    def _per_episode(self, subtask: int, values: np.ndarray) -> np.ndarray:
+        m = self.subtask == subtask
+        return np.array([values[m & (self.episode == e)].sum() for e in self._episodes], dtype=np.float64)
+
+    def subtask_returns(self, subtask: int) -> np.ndarray:
+        """Per demo, the sum of rewards over the steps of `subtask` (needs ``reward``)."""
+        if self.reward is None:
+            raise DexteachError("these demos have no rewards; set curriculum human_returns or thresholds")
+        return self._per_episode(subtask, self.reward)
+
+    def subtask_lengths(self, subtask: int) -> np.ndarray:
+        """Per demo, the number of steps of `subtask`."""
+        return self._per_episode(subtask, np.ones(len(self.subtask)))
+
+
+class ConcatDemos:
+    """Several `DemoData` seen as one (used by teach-cmd add-demos)."""
+
+    def __init__(self, parts: list[DemoData]):
+        self.parts = list(parts)
+        first = self.parts[0]
+        self.task, self.obs_dim, self.action_dim = first.task, first.obs_dim, first.action_dim
+        self.subtasks = first.subtasks
+        self.num_episodes = sum(p.num_episodes for p in self.parts)
+
+    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Concatenated (obs, actions) of all parts."""
+        pairs = [p.arrays(subtask, filtered) for p in self.parts]
+        return np.concatenate([o for o, _ in pairs]), np.concatenate([a for _, a in pairs])
+
+    def subtask_returns(self, subtask: int) -> np.ndarray:
+        """Concatenated per-demo returns."""
+        return np.concatenate([p.subtask_returns(subtask) for p in self.parts])
+
+    def subtask_lengths(self, subtask: int) -> np.ndarray:
+        """Concatenated per-demo lengths."""
+        return np.concatenate([p.subtask_lengths(subtask) for p in self.parts])
+
+
+def save_npz(path: str | Path, demos: ArrayDemos) -> None:
+    """Write `demos` in the npz format of this module."""
+    extra = {} if demos.reward is None else {"reward": demos.reward}
+    np.savez(
+        path,
+        obs=demos.obs,
+        actions=demos.actions,
+        subtask=demos.subtask,
+        episode=demos.episode,
+        task=np.array(demos.task),
+        subtasks=np.array(demos.subtasks, dtype=str),
+        **extra,
+    )
+
+
+def load_npz(path: str | Path) -> ArrayDemos:
+    """Read the npz format of this module; a missing array raises `DexteachError`."""
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ("obs", "actions", "subtask", "episode") if k not in z]
+        if missing:
+            raise DexteachError(f"{path}: demo npz lacks array(s) {', '.join(missing)}")
+        return ArrayDemos(
+            z["obs"],
+            z["actions"],
+            z["subtask"],
+            z["episode"],
+            z["reward"] if "reward" in z else None,
+            task=str(z["task"]) if "task" in z else "",
+            subtasks=tuple(z["subtasks"].tolist()) if "subtasks" in z else (),
+        )
+
+
+def load_demo_source(path: str | Path) -> DemoData:
+    """Load demos from a ``.npz`` (this module) or anything ``dexteach.demos.load_demos`` reads."""
+    p = Path(path)
+    if not p.exists():
+        raise DexteachError(f"demos not found: {p}")
+    if p.suffix == ".npz":
+        return load_npz(p)
+    from dexteach.demos import load_demos  # imported lazily: the demos package is optional here
+
+    return load_demos(p)
+
+
+def validate_demos(demos: DemoData, task: str, obs_dim: int, action_dim: int, subtasks: tuple[str, ...]) -> None:
+    """Raise a one-line `DexteachError` when the demos do not fit the task / env."""
+    if demos.task and task and demos.task != task:
+        raise DexteachError(f"demos are for task {demos.task!r}, not {task!r}")
+    if demos.obs_dim != obs_dim:
+        raise DexteachError(f"demo obs_dim {demos.obs_dim} != env obs_dim {obs_dim}")
+    if demos.action_dim != action_dim:
+        raise DexteachError(f"demo action_dim {demos.action_dim} != env action_dim {action_dim}")
+    if demos.subtasks and subtasks and tuple(demos.subtasks) != tuple(subtasks):
+        raise DexteachError(f"demo subtasks {tuple(demos.subtasks)} != env subtasks {tuple(subtasks)}")
+
+
+def human_return(demos: DemoData, subtask: int, max_episode_steps: int) -> float:
+    """r_h^i: the demos' return up to the end of `subtask`, per step, scaled to a full episode.
+
+    For each demo: (sum of rewards over subtasks 0..i) / (number of steps of subtasks 0..i); the mean over the
+    demos with at least one such step, times ``max_episode_steps``. That is the episode return a robot would
+    collect if it earned reward at the demonstrator's rate for a whole episode, comparable with r_bar.
+    """
+    ret = sum(np.asarray(demos.subtask_returns(j), dtype=np.float64) for j in range(subtask + 1))
+    length = sum(np.asarray(demos.subtask_lengths(j), dtype=np.float64) for j in range(subtask + 1))
+    ok = length > 0
+    if not np.any(ok):
+        raise DexteachError(f"no demo steps up to subtask {subtask}; cannot derive the threshold r_h")
+    return float(np.mean(ret[ok] / length[ok]) * max_episode_steps)

@@ -1,0 +1,175 @@
+"""Proximal policy optimisation (eq 8), rsl_rl-style: act / process_env_step / compute_returns / update.
+
+The loss maths lives in pure functions (`ppo_loss`, `gaussian_kl`) so tests can check them against
+hand-computed numbers. `PPOConfig.mode` selects the clean behaviour or the reference (Bi-DexHands) quirks;
+nothing else branches on it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from dexteach.rl.actor_critic import ActorCritic
+from dexteach.rl.config import PPOConfig
+from dexteach.rl.storage import RolloutStorage, compute_gae
+
+
+def ppo_loss(
+    log_probs: torch.Tensor,
+    old_log_probs: torch.Tensor,
+    advantages: torch.Tensor,
+    values: torch.Tensor,
+    old_values: torch.Tensor,
+    returns: torch.Tensor,
+    entropy: torch.Tensor,
+    clip: float,
+    value_coef: float,
+    entropy_coef: float,
+    value_clip: float | None = None,
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Clipped surrogate + value loss - entropy bonus, all (B,) inputs; returns (loss, parts).
+
+    surrogate = mean(max(-A * r, -A * clip(r, 1-eps, 1+eps))) with r = exp(logp - old_logp);
+    value = mean((returns - V)^2), or the max with the clipped prediction when `value_clip` is set.
+    """
+    ratio = torch.exp(log_probs - old_log_probs)
+    surrogate = torch.max(-advantages * ratio, -advantages * ratio.clamp(1.0 - clip, 1.0 + clip)).mean()
+    if value_clip is None:
+        value_loss = (returns - values).pow(2).mean()
+    else:
+        clipped = old_values + (values - old_values).clamp(-value_clip, value_clip)
+        value_loss = torch.max((returns - values).pow(2), (returns - clipped).pow(2)).mean()
+    ent = entropy.mean()
+    loss = surrogate + value_coef * value_loss - entropy_coef * ent
+    return loss, {"surrogate": surrogate, "value": value_loss, "entropy": ent}
+
+
+def gaussian_kl(mu_old: torch.Tensor, std_old: torch.Tensor, mu: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of KL(old || new) between diagonal Gaussians, summed over action dimensions."""
+    kl = torch.log(std / std_old) + (std_old.pow(2) + (mu_old - mu).pow(2)) / (2.0 * std.pow(2)) - 0.5
+    return kl.sum(-1).mean()
+
+
+class PPO:
+    """PPO on an `ActorCritic`, owning the rollout storage (on `device`) and one Adam over all parameters."""
+
+    def __init__(self, policy: ActorCritic, cfg: PPOConfig, num_envs: int, device: torch.device | str = "cpu"):
+        self.policy, self.cfg, self.device = policy, cfg, torch.device(device)
+        self.learning_rate = cfg.learning_rate
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.learning_rate)
+        self.storage = RolloutStorage(cfg.num_steps, num_envs, policy.obs_dim, policy.action_dim, self.device)
+
+    # --- rollout ---------------------------------------------------------------------------------------
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Sample actions for `obs` (N, obs_dim) and record obs, action, log-prob, value, mean, std."""
+        action, log_prob, value, mean = self.policy.act(obs)
+        self.storage.add(
+            obs=obs,
+            actions=action,
+            log_probs=log_prob,
+            values=value,
+            mu=mean,
+            kl_std=self.policy.kl_std().expand_as(mean),
+        )
+        return action
+
+    def process_env_step(
+        self,
+        rewards: torch.Tensor,
+        terminated: torch.Tensor,
+        truncated: torch.Tensor,
+        final_obs: torch.Tensor,
+    ) -> None:
+        """Record the env's answer to the last `act`; advances the storage by one step."""
+        s = self.storage
+        s.add(rewards=rewards, dones=(terminated | truncated).float(), truncated=truncated & ~terminated)
+        if self.cfg.bootstrap_timeouts:
+            s.add(final_obs=final_obs)
+        s.advance()
+
+    def compute_returns(self, last_obs: torch.Tensor) -> None:
+        """Fold timeout bootstraps into the rewards (default mode) and run GAE; one host sync per call."""
+        s = self.storage
+        if self.cfg.bootstrap_timeouts:
+            mask = s.truncated
+            idx = mask.nonzero(as_tuple=True)
+            if idx[0].numel():
+                s.rewards[idx] += self.cfg.gamma * self.policy.value(s.final_obs[idx])
+        last_values = self.policy.value(last_obs)
+        adv, ret = compute_gae(s.rewards, s.values, s.dones, last_values, self.cfg.gamma, self.cfg.lam)
+        s.advantages.copy_(adv)
+        s.returns.copy_(ret)
+
+    # --- update ------------------------------------------------------------------------------------------
+    def update(self) -> dict[str, float]:
+        """`num_epochs` passes of `num_minibatches` Adam steps over the stored rollout; clears the storage."""
+        cfg, s = self.cfg, self.storage
+        obs, actions = s.flat("obs"), s.flat("actions")
+        old_logp, old_values, returns = s.flat("log_probs"), s.flat("values"), s.flat("returns")
+        old_mu, old_kl_std = s.flat("mu"), s.flat("kl_std")
+        advantages = s.flat("advantages")
+        if cfg.normalize_advantages:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        sums: dict[str, float] = {"surrogate": 0.0, "value": 0.0, "entropy": 0.0, "kl": 0.0}
+        n = 0
+        for _ in range(cfg.num_epochs):
+            for idx in s.minibatch_indices(cfg.num_minibatches, cfg.shuffle):
+                logp, ent, values, mu = self.policy.evaluate(obs[idx], actions[idx])
+                kl_std = self.policy.kl_std().expand_as(mu)
+                with torch.no_grad():
+                    kl = gaussian_kl(old_mu[idx], old_kl_std[idx], mu, kl_std).item()
+                if cfg.schedule == "adaptive":
+                    self._adapt_lr(kl)
+                loss, parts = ppo_loss(
+                    logp,
+                    old_logp[idx],
+                    advantages[idx],
+                    values,
+                    old_values[idx],
+                    returns[idx],
+                    ent,
+                    cfg.clip,
+                    cfg.value_coef,
+                    cfg.entropy_coef,
+                    cfg.value_clip,
+                )
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                for k, v in parts.items():
+                    sums[k] += float(v.detach())
+                sums["kl"] += kl
+                n += 1
+        s.clear()
+        out = {k: v / max(n, 1) for k, v in sums.items()}
+        out["learning_rate"] = self.learning_rate
+        out["std"] = float(self.policy.std().detach().mean())
+        return out
+
+    def _adapt_lr(self, kl: float) -> None:
+        cfg = self.cfg
+        if kl > 2.0 * cfg.desired_kl:
+            self.learning_rate = max(cfg.lr_min, self.learning_rate / cfg.lr_factor)
+        elif 0.0 < kl < cfg.desired_kl / 2.0:
+            self.learning_rate = min(cfg.lr_max, self.learning_rate * cfg.lr_factor)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    # --- persistence -----------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, optimiser and current learning rate."""
+        return {
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "learning_rate": self.learning_rate,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Inverse of `state_dict`."""
+        self.policy.load_state_dict(state["policy"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = float(state["learning_rate"])

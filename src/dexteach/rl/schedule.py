@@ -1,0 +1,182 @@
+"""IBC-RL schedule plug-ins: warm start, subtask curriculum (eq 14), stuck detection + replay (eq 18-19).
+
+A plug-in is a small object the `Trainer` calls at fixed points: ``on_start`` (once per run, not again after a
+resume), ``on_subtask`` (whenever the trainer's subtask changes), ``after_iteration`` (with the iteration's
+metrics) and ``state_dict``/``load_state_dict`` (saved in checkpoints). Plug-ins act only through the
+trainer's methods ``run_bc``, ``replay``, ``set_subtask`` and ``log_event``, so PPO's update has no schedule
+branches.
+
+Threshold of subtask i (eq 14, generalised to rewards that can be negative): ``r_thre^i = L + w_p^i * (r_h^i -
+L)`` with ``L = reward_range[0] * max_episode_steps``, the lowest possible episode return. With non-negative
+rewards (L = 0) this is exactly ``w_p^i * r_h^i``. ``r_h^i`` comes from `dexteach.rl.demos.human_return` (the
+demonstrators' return rate through subtask i, times the episode length) unless
+``CurriculumConfig.human_returns`` overrides it; ``CurriculumConfig.thresholds`` overrides r_thre itself. The
+last subtask has no threshold: it runs to the iteration budget.
+
+Stuck (eq 19): R_u holds the last M values of r_bar, one per iteration once R_e is full. When R_u is full and
+its oldest entry is its maximum (r_bar_max = r_bar_1: no increase within M iterations), the learner is stuck:
+BC on D_m^i for n'_e epochs, then R_u is cleared so the next check needs M fresh iterations. R_u is also
+cleared at every subtask change.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Protocol
+
+from dexteach.rl.config import CurriculumConfig, StuckConfig
+from dexteach.rl.demos import human_return
+
+if TYPE_CHECKING:
+    from dexteach.rl.trainer import Trainer
+
+
+class Plugin(Protocol):
+    """What the trainer calls; every method may be a no-op."""
+
+    name: str
+
+    def on_start(self, trainer: Trainer) -> None: ...
+
+    def on_subtask(self, trainer: Trainer, subtask: int) -> None: ...
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+class _Base:
+    name = "base"
+
+    def on_start(self, trainer: Trainer) -> None:
+        """No-op."""
+
+    def on_subtask(self, trainer: Trainer, subtask: int) -> None:
+        """No-op."""
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
+        """No-op."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """No state."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """No state."""
+
+
+class WarmStart(_Base):
+    """Warm-start baseline: BC on all demos (every subtask) for n_e epochs before the first PPO iteration."""
+
+    name = "warm_start"
+
+    def on_start(self, trainer: Trainer) -> None:
+        """Run the one BC phase."""
+        trainer.run_bc(None, trainer.cfg.bc.epochs, reason="warm start: BC on all demos", wait_if_missing=True)
+
+
+def is_stuck(history: Sequence[float], window: int) -> bool:
+    """Eq 19: R_u full (len == M) and its oldest entry is its maximum."""
+    return len(history) >= window and history[0] >= max(history)
+
+
+class StuckReplay(_Base):
+    """Stuck detector over R_u (length M) that replays D_m^i for n'_e epochs when it fires."""
+
+    name = "stuck_replay"
+
+    def __init__(self, cfg: StuckConfig):
+        self.cfg = cfg
+        self.history: deque[float] = deque(maxlen=cfg.window)
+
+    def on_subtask(self, trainer: Trainer, subtask: int) -> None:
+        """A new subtask starts a new baseline."""
+        self.history.clear()
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
+        """Append r_bar (when R_e is full) and replay when stuck."""
+        r_bar = metrics.get("r_bar")
+        if r_bar is None:
+            return
+        self.history.append(float(r_bar))
+        if is_stuck(self.history, self.cfg.window):
+            oldest = self.history[0]
+            self.history.clear()
+            trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+            trainer.replay(reason="stuck")
+
+    def state_dict(self) -> dict[str, Any]:
+        """R_u."""
+        return {"history": list(self.history)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore R_u."""
+        self.history = deque(state.get("history", []), maxlen=self.cfg.window)
+
+
+class SubtaskCurriculum(_Base):
+    """Learns subtasks in order: BC on D^i at each subtask start, switch when r_bar >= r_thre^i (eq 14)."""
+
+    name = "curriculum"
+
+    def __init__(self, cfg: CurriculumConfig, num_subtasks: int):
+        self.cfg, self.num_subtasks = cfg, num_subtasks
+        self._cache: tuple[int, list[float]] | None = None
+
+    def on_start(self, trainer: Trainer) -> None:
+        """Start subtask 0 (which runs BC on D^0) and log the thresholds."""
+        thr = self.thresholds(trainer)
+        trainer.log_event("thresholds", "r_thre per subtask (last runs to the budget)", thresholds=thr)
+        trainer.set_subtask(0, reason="start of learning")
+
+    def on_subtask(self, trainer: Trainer, subtask: int) -> None:
+        """BC on D^i for n_e epochs (waits for demos when configured)."""
+        trainer.run_bc(subtask, trainer.cfg.bc.epochs, reason=f"start of subtask {subtask}", wait_if_missing=True)
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
+        """Switch to the next subtask when r_bar crosses this subtask's threshold."""
+        i, r_bar = trainer.subtask, metrics.get("r_bar")
+        if i is None or r_bar is None or i >= self.num_subtasks - 1:
+            return
+        thr = self.thresholds(trainer)[i]
+        if r_bar >= thr:
+            trainer.set_subtask(i + 1, reason=f"r_bar {r_bar:.4g} >= r_thre^{i} {thr:.4g}")
+
+    def thresholds(self, trainer: Trainer) -> list[float]:
+        """r_thre^i for i < n-1 (inf where neither demos nor an override define it)."""
+        if self._cache is not None and self._cache[0] == trainer.demos_version:
+            return self._cache[1]
+        n, cfg = self.num_subtasks - 1, self.cfg
+        if cfg.thresholds is not None:
+            out = [float(cfg.thresholds[min(i, len(cfg.thresholds) - 1)]) for i in range(n)]
+        else:
+            env = trainer.env
+            low = float(env.reward_range[0]) * env.max_episode_steps
+            out = []
+            for i in range(n):
+                w = float(cfg.weight[min(i, len(cfg.weight) - 1)])
+                if cfg.human_returns is not None:
+                    r_h = float(cfg.human_returns[min(i, len(cfg.human_returns) - 1)])
+                elif trainer.demos is not None and trainer.demos.num_episodes:
+                    r_h = human_return(trainer.demos, i, env.max_episode_steps)
+                else:
+                    r_h = math.inf
+                out.append(low + w * (r_h - low))
+        self._cache = (trainer.demos_version, out)
+        return out
+
+
+def default_plugins(method: str, curriculum: CurriculumConfig, stuck: StuckConfig, num_subtasks: int) -> list:
+    """The plug-ins of each method: ppo none, warm-start BC once, ibc-rl curriculum + stuck replay."""
+    if method == "ppo":
+        return []
+    if method == "warm-start":
+        return [WarmStart()]
+    plugins: list = [SubtaskCurriculum(curriculum, num_subtasks)]
+    if stuck.enabled:
+        plugins.append(StuckReplay(stuck))
+    return plugins

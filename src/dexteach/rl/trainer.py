@@ -1,0 +1,365 @@
+"""The training loop shared by ppo, warm-start and ibc-rl.
+
+It does the rollout, PPO update, plug-ins, logging, checkpoints and the teacher's commands.
+
+Per iteration: apply pending commands (pause blocks here), roll out ``num_steps`` steps under
+``torch.inference_mode`` with episode statistics accumulated on the env's device (one host transfer per
+iteration), PPO update, plug-ins (`dexteach.rl.schedule`), one metrics line, a checkpoint every
+``save_interval`` iterations. Metrics: ``mean_episode_return`` is r_bar of eq 18 (mean of the last N episode
+returns, R_e); ``r_bar`` is the same value but only once R_e holds N returns (None before), which is what the
+schedule uses; ``normalised_return`` is (mean per-step reward of the episodes in R_e - lo) / (hi - lo) with
+(lo, hi) = ``env.reward_range``; ``success_rate`` is the share of those episodes whose last step had
+``info["success"]``. A checkpoint holds everything needed to continue bit-exactly: networks, optimisers, lr,
+plug-in state, R_e, RNG states, the last observation, the device episode accumulators and ``env.get_state()``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from dexteach.errors import DexteachError
+from dexteach.rl import runio
+from dexteach.rl.actor_critic import ActorCritic
+from dexteach.rl.bc import BehaviourCloning
+from dexteach.rl.config import TrainConfig, to_dict
+from dexteach.rl.control import CommandInbox
+from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
+from dexteach.rl.ppo import PPO
+from dexteach.rl.schedule import default_plugins
+
+
+class Trainer:
+    """Owns the env, the actor-critic, PPO, BC, the plug-ins and the run directory."""
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        env: Any,
+        demos: DemoData | None = None,
+        replay_demos: DemoData | None = None,
+        run_dir: str | Path | None = None,
+        plugins: list | None = None,
+    ):
+        torch.set_num_threads(max(1, cfg.torch_threads))
+        runio.seed_everything(cfg.seed)
+        self.cfg, self.env, self.device = cfg, env, torch.device(env.device)
+        for d in (demos, replay_demos):
+            if d is not None:
+                validate_demos(d, cfg.task, env.obs_dim, env.action_dim, tuple(env.subtasks))
+        self.demos, self.replay_demos, self.demos_version = demos, replay_demos, 0
+        self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
+        self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
+        self.bc = BehaviourCloning(self.policy, cfg.bc, self.ppo.optimizer)
+        n_sub = max(1, len(env.subtasks))
+        self.plugins = default_plugins(cfg.method, cfg.curriculum, cfg.stuck, n_sub) if plugins is None else plugins
+        self.subtask: int | None = 0 if cfg.method == "ibc-rl" else None
+        self.iteration = self.env_steps = 0
+        self.started, self.paused, self._continue = False, False, False
+        self.events: list[dict[str, Any]] = []
+        self.added_demo_paths: list[str] = []
+        win = cfg.episode_window
+        self.ep_returns: deque[float] = deque(maxlen=win)
+        self.ep_lengths: deque[float] = deque(maxlen=win)
+        self.ep_success: deque[float] = deque(maxlen=win)
+        self._obs: torch.Tensor | None = None
+        self._ep_ret = torch.zeros(env.num_envs, device=self.device)
+        self._ep_len = torch.zeros(env.num_envs, device=self.device)
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.inbox = CommandInbox(self.run_dir)
+        self._writer: runio.MetricsWriter | None = None
+
+    # --- events and teacher commands ---------------------------------------------------------------------
+    def log_event(self, kind: str, reason: str, **data: Any) -> None:
+        """Record a schedule event (shown in metrics.jsonl, TensorBoard text and above the progress bar)."""
+        event = {"iteration": self.iteration, "event": kind, "reason": reason, **data}
+        self.events.append(event)
+        if self.cfg.log.progress:
+            tqdm.write(f"[it {self.iteration}] {kind}: {reason}", file=sys.stderr)
+
+    def send(self, cmd: str, arg: str | None = None) -> None:
+        """In-process teacher command: replay, next-subtask, pause, resume, add-demos PATH, continue."""
+        self.inbox.put(cmd, arg)
+
+    def poll_commands(self) -> None:
+        """Apply every pending command (from `send` and RUN_DIR/commands)."""
+        for cmd, arg in self.inbox.poll():
+            self.log_event("command", f"teacher: {cmd}" + (f" {arg}" if arg else ""))
+            if cmd == "pause":
+                self.paused = True
+            elif cmd == "resume":
+                self.paused = False
+            elif cmd == "continue":
+                self._continue, self.paused = True, False
+            elif cmd == "replay":
+                self.replay(reason="teacher")
+            elif cmd == "next-subtask":
+                if self.subtask is not None and self.subtask < len(self.env.subtasks) - 1:
+                    self.set_subtask(self.subtask + 1, reason="teacher")
+            elif cmd == "add-demos":
+                self.add_demos(load_demo_source(arg))
+                self.added_demo_paths.append(str(arg))
+
+    def add_demos(self, extra: DemoData) -> None:
+        """Add demonstrations to D (and D_m when it is the same set); thresholds are recomputed."""
+        env = self.env
+        validate_demos(extra, self.cfg.task, env.obs_dim, env.action_dim, tuple(env.subtasks))
+        self.demos = extra if self.demos is None else ConcatDemos([self.demos, extra])
+        self.demos_version += 1
+        self.log_event("add_demos", f"{extra.num_episodes} demo(s) added")
+
+    def _wait(self, until) -> None:
+        while not until():
+            time.sleep(self.cfg.log.poll_seconds)
+            self.poll_commands()
+
+    # --- schedule actions (used by plug-ins) ---------------------------------------------------------------
+    def set_subtask(self, subtask: int, reason: str) -> None:
+        """Switch the current subtask and tell every plug-in (the curriculum runs BC on D^i)."""
+        old, self.subtask = self.subtask, subtask
+        names = self.env.subtasks
+        name = names[subtask] if subtask < len(names) else str(subtask)
+        kind = "subtask_start" if old is None or old == subtask else "subtask_switch"
+        self.log_event(kind, reason, subtask=subtask, name=name)
+        for p in self.plugins:
+            p.on_subtask(self, subtask)
+
+    def _arrays(self, source: DemoData | None, subtask: int | None) -> tuple[torch.Tensor, torch.Tensor] | None:
+        if source is None:
+            return None
+        obs, act = source.arrays(subtask)
+        if len(obs) == 0:
+            return None
+        return (
+            torch.as_tensor(np.asarray(obs), dtype=torch.float32, device=self.device),
+            torch.as_tensor(np.asarray(act), dtype=torch.float32, device=self.device),
+        )
+
+    def run_bc(
+        self,
+        subtask: int | None,
+        epochs: int,
+        reason: str,
+        wait_if_missing: bool = False,
+        source: DemoData | None = None,
+    ) -> dict[str, float] | None:
+        """BC on the demos of `subtask` (None = all); when there are none, wait for demos or go on."""
+        data = self._arrays(source if source is not None else self.demos, subtask)
+        what = "all subtasks" if subtask is None else f"subtask {subtask}"
+        if data is None and wait_if_missing:
+            self._continue = False
+            if self.cfg.curriculum.on_missing_demos == "wait":
+                where = self.run_dir if self.run_dir is not None else "RUN_DIR"
+                self.log_event(
+                    "missing_demos",
+                    f"no demos for {what}: waiting; run `dexteach teach-cmd {where} add-demos PATH` or `... continue`",
+                )
+                self._flush_events()
+                self._wait(lambda: self._continue or self._arrays(self.demos, subtask) is not None)
+                data = self._arrays(self.demos, subtask)
+            if data is None:
+                self.log_event("missing_demos", f"no demos for {what}: continuing without BC")
+                return None
+        if data is None:
+            self.log_event("bc_skipped", f"no demos for {what} ({reason})")
+            return None
+        stats = self.bc.fit(data[0], data[1], epochs)
+        self.log_event("bc", reason, subtask=subtask, epochs=epochs, pairs=int(data[0].shape[0]), **stats)
+        return stats
+
+    def replay(self, reason: str) -> dict[str, float] | None:
+        """Active demo replay: BC on D_m^i (replay demos, default D^i) for n'_e epochs."""
+        source = self.replay_demos if self.replay_demos is not None else self.demos
+        self.log_event("replay", reason, subtask=self.subtask)
+        return self.run_bc(self.subtask, self.cfg.bc.replay_epochs, reason=f"replay ({reason})", source=source)
+
+    # --- the loop ----------------------------------------------------------------------------------------
+    def _rollout(self) -> dict[str, Any]:
+        env, ppo, T = self.env, self.ppo, self.cfg.ppo.num_steps
+        n = env.num_envs
+        rets, lens = torch.zeros(T, n, device=self.device), torch.zeros(T, n, device=self.device)
+        dones = torch.zeros(T, n, dtype=torch.bool, device=self.device)
+        succ = torch.zeros(T, n, dtype=torch.bool, device=self.device)
+        terms: dict[str, torch.Tensor] = {}
+        obs = self._obs
+        with torch.inference_mode():
+            for t in range(T):
+                actions = ppo.act(obs)
+                obs, rew, term, trunc, info = env.step(actions.clamp(-1.0, 1.0))
+                ppo.process_env_step(rew, term, trunc, info["final_obs"])
+                done = term | trunc
+                self._ep_ret += rew
+                self._ep_len += 1
+                rets[t], lens[t], dones[t] = self._ep_ret, self._ep_len, done
+                succ[t] = info.get("success", torch.zeros_like(done))
+                self._ep_ret.masked_fill_(done, 0.0)
+                self._ep_len.masked_fill_(done, 0.0)
+                for k, v in info.get("reward_terms", {}).items():
+                    terms[k] = terms.get(k, 0.0) + v.sum()
+            ppo.compute_returns(obs)
+        self._obs = obs
+        mask = dones.cpu()
+        return {
+            "returns": rets.cpu()[mask].tolist(),
+            "lengths": lens.cpu()[mask].tolist(),
+            "success": succ.cpu()[mask].float().tolist(),
+            "terms": {k: float(v) / (T * n) for k, v in terms.items()},
+        }
+
+    def _metrics(self, roll: dict[str, Any], losses: dict[str, float], dt: float) -> dict[str, Any]:
+        self.ep_returns.extend(roll["returns"])
+        self.ep_lengths.extend(roll["lengths"])
+        self.ep_success.extend(roll["success"])
+        have = len(self.ep_returns)
+        mean_ret = float(np.mean(self.ep_returns)) if have else None
+        lo, hi = (float(x) for x in self.env.reward_range)
+        per_step = np.asarray(self.ep_returns) / np.maximum(np.asarray(self.ep_lengths), 1.0) if have else None
+        steps = self.cfg.ppo.num_steps * self.env.num_envs
+        return {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "mean_episode_return": mean_ret,
+            "r_bar": mean_ret if have >= self.cfg.episode_window else None,
+            "normalised_return": float((per_step.mean() - lo) / (hi - lo)) if have and hi > lo else None,
+            "success_rate": float(np.mean(self.ep_success)) if have else None,
+            "episodes": len(roll["returns"]),
+            "subtask": self.subtask,
+            "steps_per_s": steps / max(dt, 1e-9),
+            "losses": losses,
+            "reward_terms": roll["terms"],
+        }
+
+    def iterate(self) -> dict[str, Any]:
+        """One iteration (commands, rollout, update, plug-ins, logging, checkpoint); returns its metrics."""
+        if not self.started:
+            self._obs = self.env.reset()
+            self.started = True
+            for p in self.plugins:
+                p.on_start(self)
+        self.poll_commands()
+        if self.paused:
+            self.log_event("paused", "waiting for teach-cmd resume")
+            self._flush_events()
+            self._wait(lambda: not self.paused)
+        t0 = time.perf_counter()
+        roll = self._rollout()
+        losses = self.ppo.update()
+        self.iteration += 1
+        self.env_steps += self.cfg.ppo.num_steps * self.env.num_envs
+        metrics = self._metrics(roll, losses, time.perf_counter() - t0)
+        for p in self.plugins:
+            p.after_iteration(self, metrics)
+        metrics["events"], self.events = self.events, []
+        if self._writer is not None:
+            self._writer.write(metrics)
+        if self.run_dir is not None and self.iteration % self.cfg.log.save_interval == 0:
+            self.save()
+        return metrics
+
+    def _flush_events(self) -> None:
+        if self._writer is not None and self.events:
+            self._writer.write({"iteration": self.iteration, "events": self.events})
+            self.events = []
+
+    def train(self, iterations: int | None = None) -> dict[str, Any]:
+        """Run until `iterations` (default cfg.iterations) are done in total; returns the last metrics."""
+        total = self.cfg.iterations if iterations is None else iterations
+        if self.run_dir is not None:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            runio.atomic_write_text(self.run_dir / "config.json", json.dumps(to_dict(self.cfg), indent=2))
+            runio.atomic_write_text(self.run_dir / "git.txt", runio.git_commit() + "\n")
+            self._writer = runio.MetricsWriter(self.run_dir, self.cfg.log.tensorboard)
+        bar = tqdm(total=total, initial=self.iteration, disable=not self.cfg.log.progress, desc="train")
+        metrics: dict[str, Any] = {}
+        try:
+            while self.iteration < total:
+                metrics = self.iterate()
+                r = metrics["mean_episode_return"]
+                bar.set_postfix(
+                    steps_s=f"{metrics['steps_per_s']:.0f}",
+                    reward="-" if r is None else f"{r:.3g}",
+                    subtask="-" if self.subtask is None else self.subtask,
+                )
+                bar.update(1)
+            if self.run_dir is not None:
+                self.save()
+        finally:
+            bar.close()
+            if self._writer is not None:
+                self._writer.close()
+                self._writer = None
+        return metrics
+
+    # --- checkpoints -------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly (see module docstring)."""
+        try:
+            env_state = self.env.get_state()
+        except (AttributeError, NotImplementedError):
+            env_state = None
+        return {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "subtask": self.subtask,
+            "started": self.started,
+            "ppo": self.ppo.state_dict(),
+            "bc": self.bc.state_dict(),
+            "plugins": {p.name: p.state_dict() for p in self.plugins},
+            "episodes": [list(self.ep_returns), list(self.ep_lengths), list(self.ep_success)],
+            "rng": runio.rng_state(),
+            "env": env_state,
+            "obs": self._obs,
+            "ep_acc": [self._ep_ret.clone(), self._ep_len.clone()],
+            "added_demos": list(self.added_demo_paths),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Inverse of `state_dict`; without an env state the env is reset (logged, not exact)."""
+        self.iteration, self.env_steps, self.subtask = (
+            state["iteration"],
+            state["env_steps"],
+            state["subtask"],
+        )
+        self.ppo.load_state_dict(state["ppo"])
+        self.bc.load_state_dict(state["bc"])
+        for p in self.plugins:
+            p.load_state_dict(state["plugins"].get(p.name, {}))
+        bufs = (self.ep_returns, self.ep_lengths, self.ep_success)
+        for buf, values in zip(bufs, state["episodes"], strict=True):
+            buf.clear()
+            buf.extend(values)
+        self.started = state["started"]
+        for path in state.get("added_demos", []):  # demos a teacher added during the run
+            self.add_demos(load_demo_source(path))
+            self.added_demo_paths.append(path)
+        self.events.clear()
+        if state.get("env") is not None and state.get("obs") is not None:
+            self.env.set_state(state["env"])
+            self._obs = state["obs"].to(self.device)
+            self._ep_ret.copy_(state["ep_acc"][0])
+            self._ep_len.copy_(state["ep_acc"][1])
+        elif self.started:
+            self._obs = self.env.reset()
+            self.log_event("resume", "env state not restorable: env reset (resume is not bit-exact)")
+        runio.set_rng_state(state["rng"])
+
+    def save(self, path: str | Path | None = None) -> Path:
+        """Write the checkpoint atomically (default RUN_DIR/checkpoint.pt)."""
+        if path is None:
+            if self.run_dir is None:
+                raise DexteachError("no run dir to save the checkpoint in")
+            path = self.run_dir / runio.CHECKPOINT
+        runio.atomic_torch_save(self.state_dict(), path)
+        return Path(path)
+
+    def load(self, path: str | Path) -> None:
+        """Restore from a checkpoint file."""
+        self.load_state_dict(runio.load_checkpoint(path))

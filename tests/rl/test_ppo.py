@@ -1,0 +1,95 @@
+import math
+
+import pytest
+import torch
+
+from dexteach.rl import PPO, ActorCritic, PolicyConfig, PPOConfig, RolloutStorage, gaussian_kl, ppo_loss
+
+
+def test_ppo_loss_ratio_clipping_by_hand():
+    old = torch.zeros(4)
+    logp = torch.log(torch.tensor([1.5, 0.5, 1.5, 0.5]))
+    adv = torch.tensor([1.0, 1.0, -1.0, -1.0])
+    values, returns = torch.zeros(4), torch.tensor([1.0, 0.0, 0.0, 2.0])
+    loss, parts = ppo_loss(logp, old, adv, values, values, returns, torch.zeros(4), 0.2, 2.0, 0.0)
+    # per sample -min(rA, clip(r)A): -1.2, -0.5, +1.5, +0.8
+    assert parts["surrogate"].item() == pytest.approx(0.6 / 4)
+    assert parts["value"].item() == pytest.approx(1.25)
+    assert loss.item() == pytest.approx(0.15 + 2 * 1.25)
+
+
+def test_value_clipping_takes_the_pessimistic_loss():
+    one = torch.ones(1)
+    _, parts = ppo_loss(one * 0, one * 0, one, one, one * 0, one * 2, one * 0, 0.2, 1.0, 0.0, value_clip=0.2)
+    assert parts["value"].item() == pytest.approx(1.8**2)
+
+
+def test_gaussian_kl_by_hand():
+    kl = gaussian_kl(torch.zeros(1, 1), torch.ones(1, 1), torch.ones(1, 1), 2 * torch.ones(1, 1))
+    assert kl.item() == pytest.approx(math.log(2) + (1 + 1) / 8 - 0.5)
+
+
+@pytest.mark.parametrize("squared, expected", [(False, 0.8), (True, 0.64)])
+def test_reference_std_quirk(squared, expected):
+    torch.manual_seed(0)
+    policy = ActorCritic(3, 4, PolicyConfig(actor_hidden=(8,), critic_hidden=(8,), init_std=0.8), squared)
+    obs = torch.zeros(20000, 3)
+    with torch.no_grad():
+        actions, *_, mean = policy.act(obs)
+    assert (actions - mean).std().item() == pytest.approx(expected, abs=0.01)
+    assert torch.allclose(policy.kl_std(), torch.full((4,), 0.8))  # the KL estimate assumes exp(log_std)
+
+
+def test_sequential_minibatches_are_fixed_contiguous_chunks():
+    s = RolloutStorage(8, 4, 1, 1, torch.device("cpu"))
+    a, b = s.minibatch_indices(4, shuffle=False), s.minibatch_indices(4, shuffle=False)
+    assert [c.tolist() for c in a] == [list(range(i * 8, i * 8 + 8)) for i in range(4)]
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=False))
+
+
+def test_shuffled_minibatches_cover_everything_once_and_change():
+    torch.manual_seed(0)
+    s = RolloutStorage(8, 4, 1, 1, torch.device("cpu"))
+    a, b = s.minibatch_indices(4, shuffle=True), s.minibatch_indices(4, shuffle=True)
+    assert sorted(torch.cat(a).tolist()) == list(range(32))
+    assert [len(c) for c in a] == [8, 8, 8, 8]
+    assert not torch.equal(torch.cat(a), torch.cat(b))
+    assert not torch.equal(torch.cat(a), torch.arange(32))
+
+
+def _filled_ppo(cfg: PPOConfig, n: int = 16) -> PPO:
+    torch.manual_seed(1)
+    policy = ActorCritic(3, 2, PolicyConfig(actor_hidden=(16,), critic_hidden=(16,)), cfg.squared_std)
+    ppo = PPO(policy, cfg, n)
+    with torch.inference_mode():
+        for _ in range(cfg.num_steps):
+            obs = torch.randn(n, 3)
+            ppo.act(obs)
+            ppo.process_env_step(obs[:, 0], torch.zeros(n, dtype=torch.bool), torch.zeros(n, dtype=torch.bool), obs)
+        ppo.compute_returns(torch.randn(n, 3))
+    return ppo
+
+
+def test_update_changes_parameters_and_clears_storage():
+    ppo = _filled_ppo(PPOConfig(num_steps=4))
+    before = [p.detach().clone() for p in ppo.policy.parameters()]
+    stats = ppo.update()
+    assert all(math.isfinite(v) for v in stats.values())
+    assert any(not torch.equal(a, b) for a, b in zip(before, ppo.policy.parameters(), strict=False))
+    assert ppo.storage.step == 0
+
+
+def test_adaptive_lr_steps_and_bounds():
+    ppo = _filled_ppo(PPOConfig(num_steps=2))
+    ppo._adapt_lr(1.0)  # far above 2 * desired_kl
+    assert ppo.learning_rate == pytest.approx(3e-4 / 1.5)
+    assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 / 1.5)
+    for _ in range(100):
+        ppo._adapt_lr(1e-6)
+    assert ppo.learning_rate == pytest.approx(1e-2)
+
+
+def test_fixed_schedule_keeps_lr():
+    ppo = _filled_ppo(PPOConfig(num_steps=2, schedule="fixed", learning_rate=1e-3))
+    ppo.update()
+    assert ppo.learning_rate == 1e-3

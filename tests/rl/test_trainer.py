@@ -1,0 +1,141 @@
+import json
+import threading
+
+import torch
+
+from dexteach.rl import ToyVecEnv, Trainer, save_npz, send_command, toy_demos
+
+
+def _params(tr):
+    return [p.detach().clone() for p in tr.policy.parameters()]
+
+
+def test_toy_env_solved_by_ppo(cfg_factory):
+    cfg = cfg_factory("ppo", num_envs=64)
+    cfg.policy.actor_hidden = cfg.policy.critic_hidden = (64, 64)
+    cfg.ppo.num_steps, cfg.episode_window = 16, 64
+    tr = Trainer(cfg, ToyVecEnv(64, seed=0))
+    first = tr.iterate()
+    for _ in range(39):
+        last = tr.iterate()
+    # a random policy scores ~0.05 normalised; reaching the object reliably gives > 0.25
+    assert first["normalised_return"] is None or first["normalised_return"] < 0.15
+    assert last["normalised_return"] > 0.25
+
+
+def test_exact_resume_after_kill(cfg_factory, tmp_path):
+    k = 3
+    demos = toy_demos(4, max_episode_steps=20)
+
+    def make(run_dir):
+        cfg = cfg_factory("ibc-rl", num_envs=8)
+        cfg.log.save_interval = k
+        cfg.curriculum.thresholds = (5.0,)
+        return Trainer(cfg, ToyVecEnv(8, seed=1, max_episode_steps=20), demos=demos, run_dir=run_dir)
+
+    straight = make(tmp_path / "a")
+    straight.train(2 * k)
+    killed = make(tmp_path / "b")
+    killed.train(k)
+    killed.iterate()  # progress after the last checkpoint, lost in the "kill"
+    resumed = make(tmp_path / "b")
+    resumed.load(tmp_path / "b" / "checkpoint.pt")
+    assert resumed.iteration == k
+    resumed.train(2 * k)
+    assert all(torch.equal(a, b) for a, b in zip(_params(straight), _params(resumed), strict=False))
+    assert straight.ppo.learning_rate == resumed.ppo.learning_rate
+    assert list(straight.ep_returns) == list(resumed.ep_returns)
+    assert straight.subtask == resumed.subtask
+    a = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert [m["iteration"] for m in a if "losses" in m] == list(range(1, 2 * k + 1))
+
+
+def test_checkpoint_round_trip(cfg_factory, tmp_path):
+    cfg = cfg_factory("ppo", num_envs=8)
+    tr = Trainer(cfg, ToyVecEnv(8), run_dir=tmp_path)
+    tr.train(2)
+    path = tr.save()
+    other = Trainer(cfg, ToyVecEnv(8), run_dir=tmp_path)
+    other.load(path)
+    assert all(torch.equal(a, b) for a, b in zip(_params(tr), _params(other), strict=False))
+    assert other.iteration == 2 and other.env_steps == tr.env_steps
+    assert other.ppo.optimizer.state_dict()["state"].keys() == tr.ppo.optimizer.state_dict()["state"].keys()
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_metrics_and_run_dir_contents(cfg_factory, tmp_path):
+    cfg = cfg_factory("ibc-rl", num_envs=8)
+    cfg.log.tensorboard = True
+    tr = Trainer(cfg, ToyVecEnv(8, max_episode_steps=8), demos=toy_demos(3), run_dir=tmp_path)
+    tr.train(3)
+    lines = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    m = lines[-1]
+    for key in (
+        "iteration",
+        "env_steps",
+        "mean_episode_return",
+        "normalised_return",
+        "success_rate",
+        "subtask",
+        "losses",
+        "events",
+    ):
+        assert key in m
+    assert 0.0 <= m["normalised_return"] <= 1.0
+    first_events = [e["event"] for e in lines[0]["events"]]
+    assert first_events[:3] == ["thresholds", "subtask_start", "bc"]
+    assert json.loads((tmp_path / "config.json").read_text())["ppo"]["gamma"] == 0.96
+    assert (tmp_path / "git.txt").read_text().strip()
+    assert list((tmp_path / "tb").iterdir())
+
+
+def test_missing_demos_waits_for_continue(cfg_factory, tmp_path):
+    cfg = cfg_factory("ibc-rl", num_envs=4)
+    tmp_path.mkdir(exist_ok=True)
+    send_command(tmp_path, "continue")
+    tr = Trainer(cfg, ToyVecEnv(4), run_dir=tmp_path)
+    tr.train(1)
+    kinds = [(e["event"], e["reason"]) for e in _all_events(tmp_path)]
+    assert kinds[2][0] == "missing_demos" and "waiting" in kinds[2][1]
+    assert ("command", "teacher: continue") in kinds
+    assert any(k == "missing_demos" and "without BC" in r for k, r in kinds)
+
+
+def test_missing_demos_add_demos_file_unblocks(cfg_factory, tmp_path):
+    save_npz(tmp_path / "d.npz", toy_demos(3))
+    run = tmp_path / "run"
+    run.mkdir()
+    send_command(run, "add-demos", str(tmp_path / "d.npz"))
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=run)
+    tr.train(1)
+    kinds = [e["event"] for e in _all_events(run)]
+    assert kinds.index("add_demos") < kinds.index("bc")
+    assert tr.demos is not None and tr.added_demo_paths
+
+
+def test_on_missing_demos_continue_does_not_wait(cfg_factory):
+    cfg = cfg_factory("warm-start", num_envs=4)
+    cfg.curriculum.on_missing_demos = "continue"
+    tr = Trainer(cfg, ToyVecEnv(4))
+    m = tr.iterate()
+    assert [e["event"] for e in m["events"]] == ["missing_demos"]
+
+
+def test_in_process_commands(cfg_factory):
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), demos=toy_demos(3))
+    tr.iterate()
+    tr.send("replay")
+    tr.send("next-subtask")
+    tr.send("pause")
+    threading.Timer(0.2, tr.send, args=("resume",)).start()
+    m = tr.iterate()
+    kinds = [e["event"] for e in m["events"]]
+    assert kinds[:3] == ["command", "replay", "bc"] and "subtask_switch" in kinds and "paused" in kinds
+    assert tr.subtask == 1 and not tr.paused
+
+
+def _all_events(run_dir):
+    out = []
+    for line in (run_dir / "metrics.jsonl").read_text().splitlines():
+        out += json.loads(line).get("events", [])
+    return out
