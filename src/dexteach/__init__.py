@@ -21,10 +21,9 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'dexteach' has no attribute {name!r}")
 
 
-def _register_gym() -> None:
-    from dexteach.envs.gym_env import register
+from dexteach.envs.registration import register as _register_gym  # noqa: E402
 
-    register()
+_register_gym()
 
 
 __all__ = ["TASKS", "make_vec", "__version__"]

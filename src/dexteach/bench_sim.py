@@ -4,7 +4,7 @@ Both run in the same process on the same compiled model, in alternating rounds (
 that a noisy neighbour hits both alike; the reported ratio is the median of the per-round ratios. The env
 replays a fixed random-action sequence from a fixed state; the raw ceiling steps a second ``mujoco.batch``
 with the same substeps from exactly the states and controls the env's engine saw (written untimed before each
-call; only ``Batch.step`` is timed). So both do the same physics, and the env figure adds action mapping,
+call; only ``Batch.step`` is timed, with the same persistent batch and end-of-step stage as the backend). So both do the same physics, and the env figure adds action mapping,
 observations, rewards, success/failure and auto-resets.
 """
 
@@ -54,7 +54,7 @@ def bench_sim(task: str, num_envs: int, steps: int = 60, rounds: int = 5, seed: 
         env._apply(torch.as_tensor(a).clamp(-1, 1))
         inputs.append(env.backend.get_state())
         env.step(a)
-    raw = mujoco.batch.Batch(env.model, num_envs, nthread=env.backend.nthread)
+    raw = mujoco.batch.Batch(env.model, num_envs, nthread=env.backend.nthread, persistent=True)
     raw.reset()
     views = {f: raw.bind(f) for f in inputs[0]}
     t_env, t_raw = [], []
@@ -70,7 +70,7 @@ def bench_sim(task: str, num_envs: int, steps: int = 60, rounds: int = 5, seed: 
                 for f, v in views.items():
                     v[...] = state[f]
                 t0 = time.perf_counter()
-                raw.step(None, env.substeps)
+                raw.step(None, env.substeps, int(mujoco.mjtStage.mjSTAGE_VEL))
                 total += time.perf_counter() - t0
             t_raw.append(total)
     te, tr = np.asarray(t_env), np.asarray(t_raw)

@@ -13,12 +13,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-GYM_IDS: dict[str, str] = {
-    "grasp_and_place": "dexteach/GraspAndPlace-v0",
-    "open_scissors": "dexteach/OpenScissors-v0",
-    "close_door": "dexteach/CloseDoor-v0",
-    "swing_cup": "dexteach/SwingCup-v0",
-}
+from dexteach.envs.registration import GYM_IDS  # noqa: F401 - re-exported
 
 
 class DexteachGymEnv(gym.Env):
@@ -75,13 +70,3 @@ class DexteachGymEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def register() -> None:
-    """Register the four ids with Gymnasium (idempotent)."""
-    from dexteach.tasks import TASKS
-
-    for task, env_id in GYM_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=DexteachGymEnv, kwargs={"task": task},
-                         max_episode_steps=TASKS[task].episode_length)

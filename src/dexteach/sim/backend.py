@@ -6,6 +6,10 @@ directly; a second backend (MuJoCo Warp on a GPU) implements the same small inte
 
 ``CBackend`` steps the C engine with ``mujoco.batch`` on a native thread pool; its fields are zero-copy torch
 views of the batch's float64 arrays, so reading an observation costs one gather, never an ``mj_forward``.
+The batch is persistent and each step ends with the position and velocity stages at the new state
+(``mjSTAGE_VEL``, free in a persistent batch: the next step continues from them), so positions, velocities
+and their sensors are current; acceleration-stage outputs (force/torque sensors, constraint and actuator
+forces) describe the last substep, as after ``mj_step``.
 """
 
 from __future__ import annotations
@@ -24,6 +28,9 @@ STATE_FIELDS: tuple[str, ...] = (
 )  # fmt: skip
 #: Derived fields the tasks read after a step.
 OUTPUT_FIELDS: tuple[str, ...] = ("sensordata", "qfrc_actuator", "qfrc_constraint")
+
+
+_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
 class Backend(Protocol):
@@ -79,7 +86,7 @@ class CBackend:
         self.num_envs = int(num_envs)
         self.device = torch.device("cpu")
         self.nthread = nthread or default_threads()
-        self._batch = mujoco.batch.Batch(model, self.num_envs, nthread=self.nthread)
+        self._batch = mujoco.batch.Batch(model, self.num_envs, nthread=self.nthread, persistent=True)
         self._np = {f: self._batch.bind(f) for f in STATE_FIELDS + OUTPUT_FIELDS}
         self._views = {f: torch.from_numpy(a) for f, a in self._np.items() if a.flags.writeable}
         self._batch.reset()
@@ -98,7 +105,7 @@ class CBackend:
 
     def step(self, nstep: int) -> None:
         """Advance all envs; instabilities are reset by MuJoCo itself and show up as a rewound ``time``."""
-        self._batch.step(None, nstep)
+        self._batch.step(None, nstep, _VEL)
 
     def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Model-default reset of ``ids``, then the given qpos/qvel, then a forward pass for those envs only."""
@@ -138,6 +145,3 @@ class CBackend:
         mujoco.mj_forward(self.model, d)
         return d
 
-    def raw_step_ceiling(self, nstep: int) -> None:
-        """The bare physics call, for the benchmark's ceiling."""
-        self._batch.step(None, nstep)

@@ -330,6 +330,7 @@ class BimanualTask(ABC):
             "obs_noise": self._obs_noise.clone(),
             "act_noise": self._act_noise.clone(),
             "rng": self._gen.get_state(),
+            "obs": self._obs.clone(),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -341,12 +342,20 @@ class BimanualTask(ABC):
         self._obs_noise = state["obs_noise"].clone().to(self.device)
         self._act_noise = state["act_noise"].clone().to(self.device)
         self._gen.set_state(state["rng"])
-        src = self._source()
-        self._obs = self._observe(src, self._quantities(src))
+        if "obs" in state:  # the observation as it was (acceleration-stage fields differ after a forward)
+            self._obs = state["obs"].clone().to(self.device)
+        else:
+            src = self._source()
+            self._obs = self._observe(src, self._quantities(src))
 
     def observation(self) -> torch.Tensor:
         """The current observation (N, obs_dim), without stepping."""
         return self._obs.clone()
+
+    def quantities(self) -> Quantities:
+        """The named quantities of the current state (valid after `reset`, `step` or `set_state`)."""
+        with single_thread():
+            return self._quantities(self._source())
 
     # ---- internals ----------------------------------------------------------------------------------------
     def _apply(self, a: torch.Tensor) -> None:
