@@ -199,3 +199,18 @@ def test_episode_lengths_of_gym_registration_match_tasks():
     from dexteach.envs.registration import EPISODE_STEPS
 
     assert EPISODE_STEPS == {name: cls.episode_length for name, cls in dexteach.TASKS.items()}
+
+
+def test_hands_collide_with_each_other_and_base_slides_are_world_axes():
+    env = dexteach.make_vec("grasp_and_place", 1)
+    env.reset()
+    m = env.model
+    state = env.get_state()
+    state["physics"]["qpos"][0, m.jnt_qposadr[m.joint("rh/base_slide_y").id]] = -0.38  # onto the left hand
+    del state["obs"]
+    env.set_state(state)
+    d = env.render_data(0)
+    forearm = d.xpos[m.body("rh/robot0:forearm").id]
+    assert forearm[1] == pytest.approx(0.2 - 0.38, abs=1e-3)  # moved along world y only
+    sides = {(m.geom(c.geom1).name[:3], m.geom(c.geom2).name[:3]) for c in d.contact[: d.ncon]}
+    assert ("rh/", "lh/") in sides or ("lh/", "rh/") in sides

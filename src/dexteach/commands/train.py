@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -75,6 +75,10 @@ class TrainCmd:
     """Show the progress bar."""
     tensorboard: bool = True
     """Write TensorBoard scalars."""
+    backend: Literal["c", "warp"] = "c"
+    """Physics backend of a simulator task: the MuJoCo C engine (CPU) or MuJoCo Warp (--device cuda|cpu)."""
+    env: list[str] = field(default_factory=list)
+    """Task config overrides as KEY=VALUE, e.g. reward=bidexhands obs_layout=thesis variant=outward."""
 
     def _config(self) -> tuple[Any, dict[str, Any], Path]:
         from dexteach.rl.config import PRESETS
@@ -93,6 +97,11 @@ class TrainCmd:
                 setattr(cfg, name, getattr(self, name))
         if self.on_missing_demos is not None:
             cfg.curriculum.on_missing_demos = self.on_missing_demos
+        if self.task != "toy":  # simulator tasks: Table I noise with the thesis preset, backend, overrides
+            from dexteach.commands.sim import _parse_config
+
+            cfg.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default",
+                              "backend": self.backend, **_parse_config(self.env)}
         cfg.log.progress, cfg.log.tensorboard = self.progress, self.tensorboard
         run = {
             "task": self.task,

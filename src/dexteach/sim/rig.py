@@ -61,14 +61,16 @@ class BaseDynamics:
     rot_inertia: float  # mean of the ball joint's three diagonal inertias
 
 
-def _hand_spec(base_joints: bool, com: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> mujoco.MjSpec:
+def _hand_spec(base_joints: bool, com: tuple[float, float, float] = (0.0, 0.0, 0.0),
+               axes: np.ndarray | None = None) -> mujoco.MjSpec:
+    """One hand with its mount at the origin; ``axes`` (3, 3): the slide axes in the mount frame (rows)."""
     spec = load_hand_spec()
     mount = spec.body(MOUNT)
     mount.pos = [0.0, 0.0, 0.0]
     mount.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
     mount.quat = [1.0, 0.0, 0.0, 0.0]
     if base_joints:
-        for i, axis in enumerate(np.eye(3)):
+        for i, axis in enumerate(np.eye(3) if axes is None else axes):
             mount.add_joint(
                 name=f"base_slide_{'xyz'[i]}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, pos=com,
                 limited=mujoco.mjtLimited.mjLIMITED_FALSE,
@@ -142,7 +144,10 @@ def add_hand(spec: mujoco.MjSpec, hand: str, placement: HandPlacement, *, linear
              angular_damping: float = 100.0, forearm_collision: bool = True) -> None:
     """Attach one hand (``"right"`` or ``"left"``) at ``placement`` with its base joints, sites and sensors."""
     dyn = base_dynamics()
-    child = _hand_spec(True, dyn.com)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, placement.quat())
+    # slides along world x, y, z: their axes expressed in the mount frame are the rows of R^T... i.e. R's rows
+    child = _hand_spec(True, dyn.com, axes=rot.reshape(3, 3))
     child.option.timestep = spec.option.timestep
     child.option.iterations = spec.option.iterations
     child.option.ls_iterations = spec.option.ls_iterations

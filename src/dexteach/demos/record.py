@@ -1,0 +1,493 @@
+"""The recording loop shared by live tracking devices and synthetic teachers (thesis Appendix A, Fig. A.1).
+
+One control step (60 Hz) of `Recorder.step`:
+
+1. take the newest hand frame (a `Sampler` over a live `HandSource`, or a teacher's ``frame(view, step)``);
+   a hand that is missing, stale or invalid *holds its last targets* (never a zero pose) and is flagged;
+2. retarget the fingers (Table A.1 or the signed retargeter) -> 20 joint targets -> unit [-1, 1];
+3. map the palm pose into the sim with the `Calibration` captured on the hand's first valid frame (that palm
+   maps to the sim hand's start pose; afterwards the tracking deltas Delta X = X_t - X_0 follow, rotated into the
+   world by ``Calibration.rot``), and run the base PD (Table A.2) from the current hand pose to that target;
+4. compose the 52-d action, step the sim and record obs, action (= raw action: filters run later), the flat
+   sim state (`StateCodec`, for exact replay), the raw frame, reward, success and the subtask label (0 until
+   the reach predicate first holds or the user marks the next subtask, then 1).
+
+`record_session` adds the live-use shell: keys (`KeyReader`), a success prompt, an optional viewer and saving
+via `save_demos` with task, config, retargeter and git commit in the metadata.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from dexteach.demos.dataset import DemoDataset, git_commit, save_demos
+from dexteach.demos.episode import Episode, EpisodeBuilder
+from dexteach.demos.hand import SIDES, HandFrame, HandPose
+from dexteach.demos.joints import SIM_JOINTS, compose_action
+from dexteach.demos.pd import BasePD, PDConfig
+from dexteach.demos.quat import quat_conj, quat_mul
+from dexteach.demos.retarget import Retargeter, make_retargeter
+from dexteach.errors import DexteachError
+
+RATE_HZ = 60.0
+#: Our tracking frame -> sim world: the teacher stands at +x looking towards -x (a half turn about z), so the
+#: teacher's right hand (tracking -y) drives the sim's right hand (world +y).
+TRACKING_TO_SIM = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+# ---- sim state of env 0 as one flat vector --------------------------------------------------------------------
+class StateCodec:
+    """Flattens everything that determines env 0's next step into one float64 vector, and back.
+
+    Layout: every backend state field (qpos, qvel, act, ctrl, qacc_warmstart, xfrc_applied, qfrc_applied, time),
+    then last_actions (52), episode_step, global_step and, when the task has noise, its held obs/action noise.
+    """
+
+    def __init__(self, task):
+        phys = task.backend.get_state()
+        self.fields = [(k, v.shape[1:]) for k, v in phys.items()]
+        self.noise = task.cfg.obs_noise[1] > 0 or task.cfg.action_noise[1] > 0
+        self.obs_dim, self.action_dim = task.obs_dim, task.action_dim
+        self.size = self.flatten(task).size
+
+    def flatten(self, task, env: int = 0) -> np.ndarray:
+        """(S,) float64 state of env ``env``."""
+        phys = task.backend.get_state()
+        parts = [np.asarray(phys[k][env], np.float64).ravel() for k, _ in self.fields]
+        parts += [task.last_actions[env].double().cpu().numpy(),
+                  np.array([float(task.episode_step[env]), float(task.global_step)])]
+        if self.noise:
+            parts += [task._obs_noise[env].double().cpu().numpy(), task._act_noise[env].double().cpu().numpy()]
+        return np.concatenate(parts)
+
+    def unflatten(self, vec: np.ndarray) -> dict[str, Any]:
+        """The inverse of `flatten`: physics fields with a leading env axis of 1, plus the counters."""
+        vec = np.asarray(vec, np.float64)
+        if vec.shape != (self.size,):
+            raise DexteachError(f"sim state has {vec.size} values, this task's state has {self.size}")
+        out: dict[str, Any] = {"physics": {}}
+        i = 0
+        for k, shape in self.fields:
+            n = int(np.prod(shape)) if shape else 1
+            out["physics"][k] = vec[i:i + n].reshape(1, *shape).copy()
+            i += n
+        out["last_actions"] = vec[i:i + self.action_dim].copy()
+        i += self.action_dim
+        out["episode_step"], out["global_step"] = int(vec[i]), int(vec[i + 1])
+        i += 2
+        if self.noise:
+            out["obs_noise"] = vec[i:i + self.obs_dim].copy()
+            out["act_noise"] = vec[i + self.obs_dim:i + self.obs_dim + self.action_dim].copy()
+        return out
+
+    def restore(self, task, vec: np.ndarray) -> None:
+        """Write a flat state back into a 1-env task (through `BimanualTask.set_state`); the RNG is kept."""
+        import torch
+
+        if task.num_envs != 1:
+            raise DexteachError("state restore needs a 1-env task")
+        s = self.unflatten(vec)
+        f32 = lambda a: torch.as_tensor(a, dtype=torch.float32).view(1, -1)  # noqa: E731
+        task.set_state({
+            "physics": s["physics"],
+            "episode_step": torch.tensor([s["episode_step"]], dtype=torch.long),
+            "global_step": s["global_step"],
+            "last_actions": f32(s["last_actions"]),
+            "obs_noise": f32(s["obs_noise"]) if self.noise else task._obs_noise,
+            "act_noise": f32(s["act_noise"]) if self.noise else task._act_noise,
+            "rng": task._gen.get_state(),
+        })
+
+
+# ---- what a person watching the screen sees -------------------------------------------------------------------
+class SceneView:
+    """Read-only access to env 0's sensors (world frame), for the PD and for closed-loop synthetic teachers."""
+
+    def __init__(self, task):
+        from dexteach.sim import constants as C
+
+        self.task, self.C = task, C
+        self._adr = {task.model.sensor(i).name: (int(task.model.sensor(i).adr[0]), int(task.model.sensor(i).dim[0]))
+                     for i in range(task.model.nsensor)}
+
+    def sensor(self, name: str) -> np.ndarray:
+        """A sensor's current value (copy)."""
+        a, n = self._adr[name]
+        return self.task.backend.field("sensordata")[0, a:a + n].double().numpy().copy()
+
+    def hand_pos(self, hand: str) -> np.ndarray:
+        """(3,) the hand-centre site (the point the base PD controls)."""
+        return self.sensor(f"{self.C.name(hand, 'hand_center')}_pos")
+
+    def hand_quat(self, hand: str) -> np.ndarray:
+        """(4,) forearm orientation (wxyz)."""
+        return self.sensor(f"{self.C.name(hand, 'forearm')}_quat")
+
+    def tips(self, hand: str) -> np.ndarray:
+        """(5, 3) fingertip positions (ff, mf, rf, lf, th)."""
+        return np.stack([self.sensor(f"{self.C.name(hand, f'fingertip_{f}')}_pos") for f in self.C.FINGERS])
+
+    def handle(self, i: int) -> np.ndarray:
+        """(3,) handle point ``i`` (0 = right hand's, 1 = left hand's)."""
+        return self.sensor(f"{self.task.handle_sites[i]}_pos")
+
+    def qpos(self, joint: str) -> float:
+        """The first qpos entry of a named joint."""
+        m = self.task.model
+        return float(self.task.backend.field("qpos")[0, m.jnt_qposadr[m.joint(joint).id]])
+
+
+# ---- calibration: tracking palm -> sim PD target ------------------------------------------------------------------
+@dataclass
+class Calibration:
+    """Per hand, the first valid palm (tracking) and the sim hand's pose at that moment; deltas follow."""
+
+    rot: np.ndarray = field(default_factory=lambda: TRACKING_TO_SIM.copy())
+    scale: float = 1.0
+    track: dict[str, np.ndarray] = field(default_factory=dict)  # side -> palm (7,) at calibration
+    sim: dict[str, np.ndarray] = field(default_factory=dict)  # side -> (pos 3, quat 4) of the sim hand
+
+    def ready(self, side: str) -> bool:
+        """Whether ``side`` has been calibrated."""
+        return side in self.track
+
+    def capture(self, side: str, palm: np.ndarray, sim_pos: np.ndarray, sim_quat: np.ndarray) -> None:
+        """Anchor ``side``: this tracking palm corresponds to the sim hand's current pose."""
+        self.track[side] = np.asarray(palm, float).copy()
+        self.sim[side] = np.concatenate([sim_pos, sim_quat]).astype(float)
+
+    def target(self, side: str, palm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sim target (pos (3,), quat (4,)) for a tracking palm (7,) of a calibrated hand."""
+        p0, s0 = self.track[side], self.sim[side]
+        pos = s0[:3] + self.scale * self.rot @ (np.asarray(palm[:3], float) - p0[:3])
+        delta = quat_mul(palm[3:], quat_conj(p0[3:]))  # rotation since calibration, tracking frame
+        delta = np.concatenate([delta[:1], self.rot @ delta[1:]])  # the same rotation in the world frame
+        return pos, quat_mul(delta, s0[3:])
+
+    def to_dict(self) -> dict:
+        """JSON-able (stored in each episode's ``extra``)."""
+        return {"rot": self.rot.tolist(), "scale": self.scale,
+                "track": {k: v.tolist() for k, v in self.track.items()},
+                "sim": {k: v.tolist() for k, v in self.sim.items()}}
+
+
+class FrameFn(Protocol):
+    """A frame producer: ``fn(view, step) -> HandFrame | None`` (None = nothing tracked this step)."""
+
+    def __call__(self, view: SceneView, step: int) -> HandFrame | None: ...
+
+
+def sampler_frames(sampler) -> FrameFn:
+    """Wrap a `Sampler` (live device at 60 Hz) as a `FrameFn`."""
+    return lambda view, step: sampler.sample()
+
+
+@dataclass
+class StepResult:
+    """What one recorder step produced."""
+
+    obs: np.ndarray
+    reward: float
+    done: bool
+    success: bool
+    reached: bool
+    tracking: np.ndarray  # (2,) bool: hand freshly tracked this step
+
+
+class Recorder:
+    """Records one episode at a time from a 1-env task; see the module docstring."""
+
+    def __init__(self, task, retargeter: Retargeter | str = "thesis", pd: PDConfig | None = None,
+                 calibration_rot: np.ndarray | None = None, max_steps: int | None = None):
+        if task.num_envs != 1:
+            raise DexteachError(f"recording needs a 1-env task, got {task.num_envs} envs")
+        self.task = task
+        self.retargeter = make_retargeter(retargeter) if isinstance(retargeter, str) else retargeter
+        self.pd_config = pd or PDConfig(rate_hz=RATE_HZ)
+        self.pd = BasePD(self.pd_config)
+        self.codec = StateCodec(task)
+        self.view = SceneView(task)
+        self.calibration_rot = TRACKING_TO_SIM if calibration_rot is None else np.asarray(calibration_rot, float)
+        self.max_steps = int(max_steps or task.max_episode_steps)
+        self.builder: EpisodeBuilder | None = None
+
+    # ---- episode lifecycle
+    def begin(self) -> np.ndarray:
+        """Reset the sim and the per-episode state; returns obs0."""
+        obs = self.task.reset()[0].numpy()
+        self.pd.reset()
+        self.cal = Calibration(rot=self.calibration_rot.copy())
+        self.targets = np.zeros((2, len(SIM_JOINTS)))  # joint targets held until a hand is first seen
+        self.pd_target: list[tuple[np.ndarray, np.ndarray] | None] = [None, None]
+        self._last_pose: list[HandPose | None] = [None, None]
+        self.subtask = 0
+        self.lost_steps = np.zeros(2, int)
+        self.builder = EpisodeBuilder(obs, self.codec.flatten(self.task))
+        self.t0 = time.monotonic()
+        return obs
+
+    def mark_next_subtask(self) -> None:
+        """The user says: the next subtask starts now."""
+        self.subtask = 1
+
+    def _hands(self, frame: HandFrame | None) -> tuple[HandFrame, np.ndarray]:
+        """Per hand: the fresh pose, else the held copy of the last one (flagged); and (2,) fresh flags."""
+        out, fresh = {}, np.zeros(2, bool)
+        for h, side in enumerate(SIDES):
+            pose = None if frame is None else frame.hand(side)
+            if pose is not None and not pose.stale and pose.valid.any() and np.isfinite(pose.palm).all():
+                self._last_pose[h], fresh[h] = pose, True
+                out[side] = pose
+            else:
+                out[side] = None if self._last_pose[h] is None else self._last_pose[h].held()
+        stamp = time.monotonic() if frame is None else frame.timestamp
+        return HandFrame(stamp, out["right"], out["left"], "" if frame is None else frame.source), fresh
+
+    def action(self, frame: HandFrame | None) -> tuple[np.ndarray, HandFrame, np.ndarray]:
+        """The 52-d action for this frame (updates holds, calibration and the PD); also the stored frame."""
+        stored, fresh = self._hands(frame)
+        cur_pos = np.stack([self.view.hand_pos(s) for s in SIDES])
+        cur_quat = np.stack([self.view.hand_quat(s) for s in SIDES])
+        for h, side in enumerate(SIDES):
+            if not fresh[h]:
+                self.lost_steps[h] += 1
+                continue
+            pose = stored.hand(side)
+            t, _ = self.retargeter(pose)
+            self.targets[h] = t
+            if not self.cal.ready(side):
+                self.cal.capture(side, pose.palm, cur_pos[h], cur_quat[h])
+            self.pd_target[h] = self.cal.target(side, pose.palm)
+        tgt_pos = np.stack([cur_pos[h] if p is None else p[0] for h, p in enumerate(self.pd_target)])
+        tgt_quat = np.stack([cur_quat[h] if p is None else p[1] for h, p in enumerate(self.pd_target)])
+        base = self.pd(tgt_pos, tgt_quat, cur_pos, cur_quat)
+        return compose_action(base, self.targets), stored, fresh
+
+    def step(self, frame: HandFrame | None) -> StepResult:
+        """One control step from one frame; appends to the current episode."""
+        import torch
+
+        if self.builder is None:
+            raise DexteachError("Recorder.step before begin()")
+        action, stored, fresh = self.action(frame)
+        obs, rew, term, trunc, info = self.task.step(torch.as_tensor(action, dtype=torch.float32)[None])
+        done = bool(term[0] or trunc[0])
+        next_obs = (info["final_obs"] if done else obs)[0].numpy()
+        reached = bool(info["subtask_done"][0])
+        if reached:
+            self.subtask = 1
+        success = bool(info["success"][0])
+        self.builder.add_step(action, next_obs, float(rew[0]), bool(term[0]), bool(trunc[0]),
+                              next_state=self.codec.flatten(self.task), action_raw=action, success=success,
+                              subtask=self.subtask, hand_frame=stored, timestamp=len(self.builder) / RATE_HZ)
+        return StepResult(next_obs, float(rew[0]), done or len(self.builder) >= self.max_steps, success, reached,
+                          fresh)
+
+    def finish(self, succeeded: bool | None = None, **attrs) -> Episode:
+        """Close the episode (``succeeded`` default: success at any step)."""
+        if self.builder is None or not len(self.builder):
+            raise DexteachError("no steps recorded in this episode")
+        b, self.builder = self.builder, None
+        ep = b.finish(succeeded=False, **attrs)
+        ep.succeeded = bool(ep.success.any()) if succeeded is None else bool(succeeded)
+        ep.extra = {**ep.extra, "calibration": self.cal.to_dict(), "lost_steps": self.lost_steps.tolist(),
+                    "final_state_is_reset": bool(ep.terminations[-1] or ep.truncations[-1]),
+                    "wall_s": round(time.monotonic() - self.t0, 3)}
+        return ep
+
+
+def record_episode(recorder: Recorder, frames: FrameFn, *, seed: int | None = None, teacher: str = "",
+                   source: str = "", realtime: bool = False, max_steps: int | None = None,
+                   on_step: Callable[[Recorder, StepResult], str | None] | None = None) -> Episode | None:
+    """Run one episode: ``frames(view, step)`` each step until done / ``max_steps`` / ``on_step`` says stop.
+
+    ``on_step`` may return ``"stop"`` (end, keep), ``"discard"`` (end, drop: returns None) or ``"next"``
+    (mark the next subtask). ``realtime`` paces the loop at 60 Hz (live devices).
+    """
+    recorder.begin()
+    limit = int(max_steps or recorder.max_steps)
+    period, next_tick = 1.0 / RATE_HZ, time.monotonic()
+    for step in range(limit):
+        res = recorder.step(frames(recorder.view, step))
+        cmd = on_step(recorder, res) if on_step else None
+        if cmd == "next":
+            recorder.mark_next_subtask()
+        if cmd == "discard":
+            recorder.builder = None
+            return None
+        if res.done or cmd == "stop":
+            break
+        if realtime:
+            next_tick += period
+            time.sleep(max(0.0, next_tick - time.monotonic()))
+    return recorder.finish(seed=seed, teacher=teacher, source=source)
+
+
+def make_dataset(task, episodes: list[Episode], retargeter: Retargeter, config: dict | None = None,
+                 extra_config: dict | None = None) -> DemoDataset:
+    """Wrap episodes with the metadata every demo file carries (task, config, retargeter, git commit)."""
+    cfg = {"task_config": dict(config or {}), "rate_hz": RATE_HZ, "state_size": StateCodec(task).size,
+           **(extra_config or {})}
+    return DemoDataset(episodes, task.name, task.subtasks, cfg, retargeter.name,
+                       git_commit(Path(__file__).parent), obs_dim=task.obs_dim, action_dim=task.action_dim)
+
+
+# ---- live-use shell -------------------------------------------------------------------------------------------------
+KEYS = {"s": "start", "e": "stop", "d": "discard", "n": "next", "q": "quit"}
+HELP = "keys: [s] start  [e] stop  [d] discard  [n] next subtask  [q] quit"
+
+
+class KeyReader:
+    """Non-blocking single-key reader on a TTY (cbreak mode); ``enabled`` is False when stdin is no TTY."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stdin
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)()) and os.name == "posix"
+        self._old = None
+
+    def __enter__(self) -> KeyReader:
+        if self.enabled:
+            import termios
+            import tty
+
+            fd = self.stream.fileno()
+            self._old = termios.tcgetattr(fd)
+            tty.setcbreak(fd)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            import termios
+
+            termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._old)
+            self._old = None
+
+    def poll(self) -> str | None:
+        """The command of a pressed key (see `KEYS`), or None."""
+        if not self.enabled:
+            return None
+        import select
+
+        ready, _, _ = select.select([self.stream], [], [], 0)
+        return KEYS.get(self.stream.read(1).lower()) if ready else None
+
+    def wait(self) -> str:
+        """Block until a command key is pressed."""
+        while True:
+            cmd = self.poll()
+            if cmd is not None:
+                return cmd
+            time.sleep(0.02)
+
+
+def ask_success(default: bool, keys: KeyReader) -> bool:
+    """The y/n success prompt after an episode (default from the task's success; no TTY = the default)."""
+    if not keys.enabled:
+        return default
+    print(f"success? [{'Y/n' if default else 'y/N'}] ", end="", flush=True)
+    while True:
+        ch = keys.stream.read(1).lower()
+        if ch in ("y", "n", "\n", "\r"):
+            print(ch if ch in "yn" else "")
+            return default if ch in ("\n", "\r") else ch == "y"
+
+
+class _Viewer:
+    """Optional live MuJoCo viewer mirroring env 0 (only with a display; never in tests)."""
+
+    def __init__(self, task, enabled: bool):
+        self.handle = None
+        if not enabled or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            return
+        try:
+            import mujoco
+            import mujoco.viewer
+
+            self.task, self.data = task, mujoco.MjData(task.model)
+            self.handle = mujoco.viewer.launch_passive(task.model, self.data)
+        except Exception as exc:  # no GL / viewer: record without it
+            print(f"viewer unavailable: {exc}", file=sys.stderr)
+            self.handle = None
+
+    def sync(self) -> None:
+        if self.handle is None or not self.handle.is_running():
+            return
+        import mujoco
+
+        self.data.qpos[:] = self.task.backend.field("qpos")[0].numpy()
+        mujoco.mj_forward(self.task.model, self.data)
+        self.handle.sync()
+
+    def close(self) -> None:
+        if self.handle is not None:
+            self.handle.close()
+
+
+@dataclass
+class SessionConfig:
+    """Settings of a live recording session."""
+
+    episodes: int = 1
+    max_steps: int | None = None
+    viewer: bool = True
+    realtime: bool = True
+    keep_failed: bool = True
+
+
+def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig, teacher: str = "",
+                   log=print) -> list[Episode]:
+    """Record up to ``session.episodes`` episodes from a live sampler with keys, prompt and viewer."""
+    rec = Recorder(task, retargeter, max_steps=session.max_steps)
+    frames = sampler_frames(sampler)
+    episodes: list[Episode] = []
+    viewer = _Viewer(task, session.viewer)
+    with KeyReader() as keys:
+        log(HELP if keys.enabled else "stdin is not a TTY: episodes start at once, no keys, no prompt")
+        try:
+            while len(episodes) < session.episodes:
+                if keys.enabled:
+                    log(f"episode {len(episodes) + 1}/{session.episodes}: press [s] to start")
+                    cmd = keys.wait()
+                    if cmd == "quit":
+                        break
+                    if cmd != "start":
+                        continue
+                quit_now = False
+
+                def on_step(r: Recorder, res: StepResult) -> str | None:
+                    nonlocal quit_now
+                    viewer.sync()
+                    cmd = keys.poll()
+                    if cmd == "quit":
+                        quit_now = True
+                        return "stop"
+                    return cmd if cmd in ("stop", "discard", "next") else None
+
+                ep = record_episode(rec, frames, seed=task._seed, teacher=teacher, source=sampler.source.name,
+                                    realtime=session.realtime, max_steps=session.max_steps, on_step=on_step)
+                if ep is None:
+                    log("episode discarded")
+                else:
+                    ep.succeeded = ask_success(ep.succeeded, keys)
+                    if ep.succeeded or session.keep_failed:
+                        episodes.append(ep)
+                    log(f"episode {len(episodes)}: {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
+                        f"success {ep.succeeded}, tracking lost {ep.extra['lost_steps']} steps")
+                if quit_now:
+                    break
+        finally:
+            viewer.close()
+    return episodes
+
+
+def session_metadata(session: SessionConfig) -> dict:
+    """The session settings for the dataset config."""
+    return asdict(session)
