@@ -1,5 +1,7 @@
-"""Gymnasium ids of the four tasks, registered on ``import dexteach`` (entry points are strings: nothing heavy
-is imported until ``gymnasium.make``)."""
+"""Gymnasium ids of the four tasks, registered on ``import dexteach``.
+
+Entry points are strings: nothing heavy is imported until ``gymnasium.make``.
+"""
 
 from __future__ import annotations
 

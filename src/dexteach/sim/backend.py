@@ -57,8 +57,10 @@ class Backend(Protocol):
         ...
 
     def write_rows(self, ids: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
-        """Overwrite the state of envs ``ids`` with one state (a `get_state` row); derived fields stay stale
-        until the next step, which starts from it exactly as after a reset."""
+        """Overwrite the state of envs ``ids`` with one state (a `get_state` row).
+
+        Derived fields stay stale until the next step, which starts from it exactly as after a reset.
+        """
         ...
 
     def get_state(self) -> dict[str, np.ndarray]:

@@ -99,7 +99,7 @@ def base_dynamics() -> BaseDynamics:
     return BaseDynamics(mass=mass, com=com, rot_inertia=rot)
 
 
-def new_scene(timestep: float = 1.0 / 120.0) -> mujoco.MjSpec:
+def new_scene(timestep: float = 1.0 / 120.0, iterations: int = 100, cone: str = "pyramidal") -> mujoco.MjSpec:
     """An empty world with the options, sizes, lights, floor and camera every task shares."""
     spec = mujoco.MjSpec()
     spec.modelname = "dexteach_bimanual"
@@ -108,7 +108,9 @@ def new_scene(timestep: float = 1.0 / 120.0) -> mujoco.MjSpec:
     opt.timestep = timestep
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL if cone == "pyramidal" else mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.iterations = iterations
+    opt.ls_iterations = max(1, iterations // 2)
     spec.nuser_jnt = spec.nuser_site = spec.nuser_tendon = spec.nuser_sensor = 1
     spec.nuser_actuator = 16
     spec.visual.global_.offwidth = 1280

@@ -70,7 +70,7 @@ class BimanualTask(ABC):
         self.num_envs = int(num_envs)
         self.substeps = self.cfg.substeps
         self.max_episode_steps = self.cfg.max_episode_steps or self.episode_length
-        spec = rig.new_scene(self.cfg.timestep)
+        spec = rig.new_scene(self.cfg.timestep, self.cfg.solver_iterations, self.cfg.cone)
         self.build_scene(spec)
         for hand in C.HANDS:
             rig.add_hand(spec, hand, self.placements()[hand], forearm_collision=self.cfg.forearm_collision)
@@ -157,7 +157,7 @@ class BimanualTask(ABC):
             return CBackend(self.model, self.num_envs, nthread=self.cfg.nthread or None)
         from dexteach.sim.warp_backend import WarpBackend  # optional extra
 
-        return WarpBackend(self.model, self.num_envs, device=device)
+        return WarpBackend(self.model, self.num_envs, device=device, task=self.name)  # [warp] per-task pool sizes
 
     def _sensor(self, name: str) -> np.ndarray:
         s = self.model.sensor(name)
@@ -184,7 +184,9 @@ class BimanualTask(ABC):
                 a_lo.append(a.ctrlrange[0])
                 a_hi.append(a.ctrlrange[1])
         dev = self.device
-        t = lambda x, dt=torch.float64: torch.as_tensor(np.asarray(x), dtype=dt, device=dev)  # noqa: E731
+        # [warp] the task layer computes in the backend's float dtype: float64 for C (unchanged), float32 for warp
+        self._dtype: torch.dtype = getattr(self.backend, "dtype", torch.float64)
+        t = lambda x, dt=None: torch.as_tensor(np.asarray(x), dtype=dt or self._dtype, device=dev)  # noqa: E731
         self._act_ids = t(act_ids, torch.long)
         self._act_mid = t((np.asarray(a_lo) + a_hi) / 2)
         self._act_half = t((np.asarray(a_hi) - a_lo) / 2)
@@ -240,8 +242,8 @@ class BimanualTask(ABC):
         self.action_dim = C.ACTION_DIM
         index, scale, offset = plan.finalize(self._sd_base + self.model.nsensordata)
         self._obs_index = torch.as_tensor(index, dtype=torch.long, device=dev)
-        self._obs_scale = torch.as_tensor(scale, dtype=torch.float64, device=dev)
-        self._obs_offset = torch.as_tensor(offset, dtype=torch.float64, device=dev)
+        self._obs_scale = torch.as_tensor(scale, dtype=self._dtype, device=dev)  # [warp] backend dtype
+        self._obs_offset = torch.as_tensor(offset, dtype=self._dtype, device=dev)
         self._goal_pose_t = torch.as_tensor(self.goal_pose(), dtype=torch.float32, device=dev)
 
     # ---- the VecEnv contract ----------------------------------------------------------------------------
@@ -294,6 +296,12 @@ class BimanualTask(ABC):
         src = self._source()
         q = self._quantities(src)
         bad = self._unstable(src, time_before)
+        # [warp] MuJoCo Warp pool overflow (contacts/constraint rows beyond its fixed pools: wrong physics) is
+        # handled like an instability (zero reward, truncated, reset); the C backend has no `overflow`
+        over = self.backend.overflow() if hasattr(self.backend, "overflow") else None
+        unstable = bad
+        if over is not None:
+            bad = bad | over
         obs = self._observe(src, q)
         terms = self.reward_terms(q)
         reward = R.total(terms).float()
@@ -305,10 +313,14 @@ class BimanualTask(ABC):
             "success": success & ~bad,
             "subtask_done": self.reach_done(q),
             "reward_terms": {k: v.float() for k, v in terms.items()},
-            "nan_resets": bad,
+            "nan_resets": unstable,
             "dist": q.dist.float(),
         }
+        if over is not None:  # [warp] (N,) bool per step; info["overflow"].sum() is the count
+            info["overflow"] = over
         done = terminated | truncated
+        if getattr(self.backend, "masked_resets", False):  # [warp] device-side resets, no host sync per step
+            return self._finish_masked(obs, reward, terminated, truncated, info, done)
         ids = done.nonzero().flatten()
         if ids.numel():
             final = obs.clone()
@@ -317,6 +329,25 @@ class BimanualTask(ABC):
             info["final_obs"] = final
         else:
             info["final_obs"] = obs
+        self._obs = obs
+        return obs.clone(), reward, terminated, truncated, info
+
+    def _finish_masked(self, obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,
+                       truncated: torch.Tensor, info: dict[str, Any], done: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """[warp] The end of `_step` for backends with device-side masked resets (no ``nonzero`` host sync).
+
+        Same values as the index path: finished envs get the start state, step 0, zero last actions and the start
+        observation plus their noise; ``final_obs`` is the pre-reset observation.
+        """
+        info["final_obs"] = obs.clone()
+        self.backend.write_rows_masked(done, self._home_rows)
+        self.episode_step.masked_fill_(done, 0)
+        self.last_actions = self.last_actions.masked_fill(done[:, None], 0.0)
+        start = self._home_obs.expand_as(obs)
+        if self.cfg.obs_noise[1] > 0:
+            start = start + self._obs_noise
+        obs = torch.where(done[:, None], start, obs)
         self._obs = obs
         return obs.clone(), reward, terminated, truncated, info
 
@@ -361,8 +392,8 @@ class BimanualTask(ABC):
     def _apply(self, a: torch.Tensor) -> None:
         b = self.backend
         ctrl = b.field("ctrl")
-        ctrl[:, self._act_ids] = self._act_mid + self._act_half * a[:, self._joint_cols].double()
-        base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].double()
+        ctrl[:, self._act_ids] = self._act_mid + self._act_half * a[:, self._joint_cols].to(self._dtype)
+        base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].to(self._dtype)  # [warp] was .double()
         wrench = torch.cat([base[..., :3] * self._force_scale, base[..., 3:] * self._torque_scale], dim=-1)
         b.field("xfrc_applied")[:, self._forearm_ids] = wrench
 
@@ -393,11 +424,11 @@ class BimanualTask(ABC):
 
     def _observe_clean(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
         n = src.shape[0]
-        last = (self.last_actions if ids is None else self.last_actions[ids]).double().view(n, 2, -1)
+        last = (self.last_actions if ids is None else self.last_actions[ids]).to(src.dtype).view(n, 2, -1)
         euler = euler_xyz(src[:, self._forearm_quat_idx])  # (n, 2, 3)
         parts = [src, torch.cat([euler, last], dim=-1).view(n, -1)]  # computed blocks in declaration order
         if self._goal is not None:
-            g = self._goal_pose_t.double().expand(n, 7)
+            g = self._goal_pose_t.to(src.dtype).expand(n, 7)  # [warp] was .double(): src is the backend dtype
             parts += [g, quat_mul(q.obj_quat, quat_conj(g[:, 3:]))]
         row = torch.cat(parts, dim=1)
         obs = (row[:, self._obs_index] * self._obs_scale + self._obs_offset).float()

@@ -32,6 +32,10 @@ class TaskConfig:
     """Physics steps per control step (2 -> 60 Hz control, as the reference)."""
     max_episode_steps: int = 0
     """Episode length in control steps; 0 = the task's reference length."""
+    solver_iterations: int = 100
+    """Newton solver iterations (MuJoCo's default; the solver averages ~1 per step on this scene)."""
+    cone: Literal["pyramidal", "elliptic"] = "pyramidal"
+    """Friction cone approximation."""
     clip_obs: float = 5.0
     """Observations are clipped to +- this value (the reference clips to 5)."""
     forearm_collision: bool = True

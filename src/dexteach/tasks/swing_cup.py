@@ -59,8 +59,8 @@ class SwingCup(BimanualTask):
     def placements(self) -> dict[str, rig.HandPlacement]:
         """Beside the handles, fingers towards -x, palms facing the cup."""
         return {
-            "right": rig.HandPlacement((0.45, 0.15, 0.68), fingers=(-1, 0, 0), palm=(0, -1, 0)),
-            "left": rig.HandPlacement((0.45, -0.15, 0.68), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+            "right": rig.HandPlacement((0.45, 0.15, 0.70), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.45, -0.15, 0.74), fingers=(-1, 0, 0), palm=(0, 1, 0)),
         }
 
     def goal_pose(self) -> np.ndarray:

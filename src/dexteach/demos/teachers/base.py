@@ -1,0 +1,189 @@
+"""Shared machinery of the scripted imperfect teachers (thesis eq 12: u = pi_sub(s, k) + u_noise).
+
+A teacher behaves like a person at a hand tracker who watches the screen: it plans in the sim's world frame
+(where the object and the handles are, read from a `SceneView` every step: closed loop), then moves *its own
+hands* in the tracking frame and emits `HandFrame` s (palm pose + a finger skeleton from `build_skeleton`), which
+go through the same retargeting, calibration, base PD and recording path as a live device.
+
+A demonstration is a list of `Phase` s. Each phase names a `Goal` (per hand: where a point of the hand should
+be, the finger angles and a yaw) and a duration; the commanded pose moves there along a minimum-jerk profile.
+Imperfections: the strategy (``k``), per-demonstrator speed and noise, sensing noise on the palm and every
+joint (mm), tracking-loss segments (the hand leaves the sensing area and comes back a little off), hesitation,
+shaking and re-grasps (phases the task modules insert), and jittered durations (different lengths).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexteach.demos.hand import NUM_JOINTS, SIDES, HandFrame, HandPose
+from dexteach.demos.joints import JOINT_INDEX, SIM_JOINTS
+from dexteach.demos.quat import quat_mul, rotvec_to_quat
+from dexteach.demos.record import RATE_HZ, TRACKING_TO_SIM, SceneView
+from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT, build_skeleton
+
+N_J = len(SIM_JOINTS)
+
+
+def fingers(ff=0.0, mf=None, rf=None, lf=None, curl=None, thumb=0.0, spread=0.0) -> np.ndarray:
+    """Finger angles (20,): MCP flexion per finger (``mf``/``rf``/``lf`` default to ``ff``), PIP = ``curl``
+    (default 0.8 x MCP), thumb opposition + flexion in [0, 1], abduction ``spread``."""
+    a = np.zeros(N_J)
+    for pre, v in (("FF", ff), ("MF", ff if mf is None else mf), ("RF", ff if rf is None else rf),
+                   ("LF", ff if lf is None else lf)):
+        a[JOINT_INDEX[f"{pre}J2"]] = v
+        a[JOINT_INDEX[f"{pre}J1"]] = 0.8 * v if curl is None else curl
+    a[JOINT_INDEX["FFJ3"]], a[JOINT_INDEX["LFJ3"]] = spread, -spread
+    a[JOINT_INDEX["THJ4"]] = 0.9 * thumb
+    a[JOINT_INDEX["THJ1"]], a[JOINT_INDEX["THJ0"]] = -0.4 * thumb, -0.9 * thumb
+    return a
+
+
+OPEN = fingers()
+
+
+@dataclass
+class Goal:
+    """Per hand (right, left): target (3,) of the point ``poi`` ("center", "tips" or a tip name), fingers, yaw."""
+
+    pos: np.ndarray
+    poi: tuple[str, str] = ("center", "center")
+    fingers: np.ndarray = field(default_factory=lambda: np.stack([OPEN, OPEN]))
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+@dataclass
+class Phase:
+    """A stretch of the demonstration: reach ``goal(view)`` within ``duration`` s (then hold, closed loop)."""
+
+    name: str
+    duration: float
+    goal: Callable[[SceneView], Goal] | None = None  # None: hold the current command
+    lost: tuple[bool, bool] = (False, False)  # hand out of the sensing area (no tracking) in this phase
+    shake: float = 0.0  # amplitude (m) of an unnecessary wobble
+
+
+_TIP = {"ff": 0, "mf": 1, "rf": 2, "lf": 3, "th": 4}
+
+
+def poi_offset(view: SceneView, hand: str, poi: str) -> np.ndarray:
+    """(3,) the live offset from the hand centre (the PD's point) to the point of interest."""
+    if poi == "center":
+        return np.zeros(3)
+    tips = view.tips(hand)
+    p = tips.mean(0) if poi == "tips" else tips[_TIP[poi]]
+    return p - view.hand_pos(hand)
+
+
+def min_jerk(s: float) -> float:
+    """Minimum-jerk profile on [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+class Teacher:
+    """Base of the scripted teachers; subclasses implement `phases` for strategy ``self.strategy``.
+
+    ``k``: demonstrator index (selects the strategy, speed and habits); ``seed``: everything random.
+    """
+
+    task: str = ""
+    num_strategies: int = 3
+
+    def __init__(self, k: int = 0, seed: int = 0, noise_mm: float | None = None):
+        self.k = int(k)
+        self.rng = np.random.default_rng([self.k, int(seed)])
+        self.strategy = self.k % self.num_strategies
+        self.speed = float(self.rng.uniform(0.85, 1.25))  # > 1: a slower demonstrator
+        self.noise = (noise_mm if noise_mm is not None else self.rng.uniform(1.5, 3.5)) * 1e-3
+        self.origin = np.array([[0.3, -0.15, 0.2], [0.3, 0.15, 0.2]]) + self.rng.normal(0, 0.03, (2, 3))
+        self.name = f"{self.task}-k{self.k}-s{self.strategy}"
+        self._plan: list[Phase] | None = None
+        self.finished = False
+
+    # ---- what a task module provides
+    def phases(self, view: SceneView) -> list[Phase]:
+        """The demonstration for ``self.strategy`` (called once, at the first step)."""
+        raise NotImplementedError
+
+    def palm_quat(self, side: str) -> np.ndarray:
+        """The teacher's palm orientation in the tracking frame (default: palm down, fingers forward)."""
+        return NEUTRAL_PALM_QUAT
+
+    # ---- helpers for task modules
+    def jitter(self, scale: float, n: int = 3) -> np.ndarray:
+        """A small random offset (metres) fixed for this demonstration."""
+        return self.rng.normal(0.0, scale, n)
+
+    def dur(self, seconds: float) -> float:
+        """A duration scaled by this demonstrator's speed and jittered (different lengths)."""
+        return seconds * self.speed * float(self.rng.uniform(0.85, 1.15))
+
+    def glitch(self, hand: int | None = None, p: float = 0.6) -> list[Phase]:
+        """With probability ``p``: a tracking-loss segment (one hand or both) then a short re-settle."""
+        if self.rng.random() > p:
+            return []
+        h = int(self.rng.integers(0, 3)) if hand is None else hand
+        lost = (h in (0, 2), h in (1, 2))
+        return [Phase("out of sensing area", float(self.rng.uniform(0.25, 0.8)), None, lost=lost),
+                Phase("back in view", 0.3, None, shake=0.004)]
+
+    def hesitate(self, p: float = 0.5) -> list[Phase]:
+        """With probability ``p``: a pause with a small wobble (unsure what to do next)."""
+        return [Phase("hesitate", float(self.rng.uniform(0.2, 0.6)), None, shake=0.006)] if self.rng.random() < p \
+            else []
+
+    # ---- the FrameFn protocol
+    def __call__(self, view: SceneView, step: int) -> HandFrame | None:
+        t = step / RATE_HZ
+        if self._plan is None:
+            self._start = np.stack([view.hand_pos(s) for s in SIDES])
+            self._cmd = self._start.copy()
+            self._fingers = np.stack([OPEN, OPEN])
+            self._yaw = np.zeros(2)
+            self._plan = self.phases(view)
+            self._ends = np.cumsum([p.duration for p in self._plan])
+            self._idx, self._from = -1, None
+            self._lost_offset = np.zeros((2, 3))
+        idx = int(np.searchsorted(self._ends, t, side="right"))
+        if idx >= len(self._plan):
+            self.finished = True
+            idx = len(self._plan) - 1
+        phase = self._plan[idx]
+        if idx != self._idx:  # phase change: interpolate from what is commanded now
+            self._idx, self._from = idx, (self._cmd.copy(), self._fingers.copy(), self._yaw.copy())
+            if any(phase.lost):  # the hand comes back into view a little off where it left
+                self._lost_offset = np.where(np.array(phase.lost)[:, None], self.rng.normal(0, 0.01, (2, 3)), 0.0)
+        start = self._ends[idx] - phase.duration
+        s = min_jerk((t - start) / max(0.7 * phase.duration, 1e-6))
+        if phase.goal is not None:
+            g = phase.goal(view)
+            target = np.stack([g.pos[h] - poi_offset(view, side, g.poi[h]) for h, side in enumerate(SIDES)])
+            f0, y0 = self._from[1], self._from[2]
+            self._cmd = self._from[0] + s * (target - self._from[0])
+            self._fingers = f0 + s * (g.fingers - f0)
+            self._yaw = y0 + s * (g.yaw - y0)
+        cmd = self._cmd.copy()
+        if phase.shake:
+            cmd += phase.shake * np.sin(2 * np.pi * np.array([2.3, 3.1, 1.7]) * t)
+        if not any(phase.lost) and self._lost_offset.any():  # correct the re-entry error gradually
+            self._lost_offset *= 0.9
+            cmd += self._lost_offset
+        return self.frame(cmd, self._fingers, self._yaw, t, phase.lost)
+
+    def frame(self, cmd: np.ndarray, angles: np.ndarray, yaw: np.ndarray, t: float,
+              lost: tuple[bool, bool] = (False, False)) -> HandFrame:
+        """Tracking-frame hand frame for commanded sim hand-centre positions (2, 3), angles (2, 20), yaw (2,)."""
+        poses = {}
+        for h, side in enumerate(SIDES):
+            if lost[h]:
+                continue
+            pos = self.origin[h] + TRACKING_TO_SIM.T @ (cmd[h] - self._start[h]) + self.rng.normal(0, self.noise, 3)
+            quat = quat_mul(rotvec_to_quat(np.array([0.0, 0.0, yaw[h]])), self.palm_quat(side))
+            joints, palm = build_skeleton(angles[h], side, palm_pos=pos, palm_quat=quat)
+            joints = joints + self.rng.normal(0, self.noise, joints.shape)
+            poses[side] = HandPose(side, joints, np.ones(NUM_JOINTS, bool), palm, timestamp=t)
+        return HandFrame(t, poses.get("right"), poses.get("left"), "synthetic")

@@ -1,0 +1,6 @@
+"""stub"""
+from dexteach.demos.teachers.base import Teacher
+
+
+class OpenScissorsTeacher(Teacher):
+    task = "open_scissors"

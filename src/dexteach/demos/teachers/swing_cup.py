@@ -1,0 +1,6 @@
+"""stub"""
+from dexteach.demos.teachers.base import Teacher
+
+
+class SwingCupTeacher(Teacher):
+    task = "swing_cup"
