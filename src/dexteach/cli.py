@@ -18,9 +18,18 @@ COMMANDS: dict[str, str] = {
     "tasks": "dexteach.commands.sim:TasksCmd",
     "render": "dexteach.commands.sim:RenderCmd",
     "bench sim": "dexteach.commands.sim:BenchSimCmd",
+    "plot": "dexteach.commands.sim:PlotCmd",
+    "quickstart": "dexteach.commands.quickstart:QuickstartCmd",
     "train": "dexteach.commands.train:TrainCmd",
     "eval": "dexteach.commands.train:EvalCmd",
     "teach-cmd": "dexteach.commands.train:TeachCmd",
+    "demos record": "dexteach.commands.demos:RecordCmd",
+    "demos synth": "dexteach.commands.demos:SynthCmd",
+    "demos info": "dexteach.commands.demos:InfoCmd",
+    "demos replay": "dexteach.commands.demos:ReplayCmd",
+    "demos filter": "dexteach.commands.demos:FilterCmd",
+    "demos plot": "dexteach.commands.demos:PlotCmd",
+    "demos export": "dexteach.commands.demos:ExportCmd",
 }
 
 

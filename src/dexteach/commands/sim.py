@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import tyro
+
 from dexteach.errors import DexteachError
 
 
@@ -127,4 +129,24 @@ class BenchSimCmd:
         else:
             print(f"{r.task} x{r.num_envs}: env {r.env_steps_per_s:,.0f} env-steps/s, raw ceiling "
                   f"{r.raw_steps_per_s:,.0f}, ratio {r.ratio:.3f} ({r.threads} threads)")
+        return 0
+
+
+@dataclass
+class PlotCmd:
+    """Learning curves of one or more runs (mean +- std over seeds per task and method) to a PNG."""
+
+    runs: tyro.conf.Positional[list[Path]]
+    """Run dirs written by `dexteach train`."""
+    out: Path = Path("learning_curve.png")
+    """Output PNG."""
+    metric: str = "normalised_return"
+    """Logged scalar to plot (normalised_return, mean_episode_return, success_rate, ...)."""
+
+    def run(self) -> int:
+        """Read metrics.jsonl of each run and plot."""
+        from dexteach.plots import plot_runs
+
+        path = plot_runs(self.runs, self.out, self.metric)
+        print(f"wrote {path}")
         return 0

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dexteach.demos.dataset import DemoDataset, git_commit, save_demos
+from dexteach.demos.dataset import DemoDataset, git_commit
 from dexteach.demos.episode import Episode, EpisodeBuilder
 from dexteach.demos.hand import SIDES, HandFrame, HandPose
 from dexteach.demos.joints import SIM_JOINTS, compose_action
@@ -105,6 +105,25 @@ class StateCodec:
             "act_noise": f32(s["act_noise"]) if self.noise else task._act_noise,
             "rng": task._gen.get_state(),
         })
+
+
+def pd_for_task(task, derivative_loop_gain: float = 0.5, rate_hz: float = RATE_HZ) -> PDConfig:
+    """Table A.2 gains with saturation scales matched to ``task``'s base force / torque scaling.
+
+    The hand bases are heavily damped, so within one 60 Hz step a base reaches its terminal velocity
+    ``G * a`` (G = unit force / linear damping, and likewise for rotation). The derivative term then feeds the
+    base velocity straight back with loop gain ``Kd * G / scale``; above 1 the loop oscillates bang-bang (what
+    the fixed default scale of 100 does here). We pick ``scale = Kd * G / derivative_loop_gain``.
+    """
+    from dexteach.sim.rig import base_dynamics
+    from dexteach.tasks.base import DT_REFERENCE
+
+    dyn, c = base_dynamics(), PDConfig(rate_hz=rate_hz)
+    g_pos = DT_REFERENCE * task.transition_scale * 1e5 / (100.0 * dyn.mass)  # m/s per unit action
+    g_rot = DT_REFERENCE * task.orientation_scale * 1e3 / (100.0 * dyn.rot_inertia)  # rad/s per unit action
+    c.pos_scale = c.kd_pos * g_pos / derivative_loop_gain
+    c.rot_scale = c.kd_rot * g_rot / derivative_loop_gain
+    return c
 
 
 # ---- what a person watching the screen sees -------------------------------------------------------------------
@@ -211,7 +230,7 @@ class Recorder:
             raise DexteachError(f"recording needs a 1-env task, got {task.num_envs} envs")
         self.task = task
         self.retargeter = make_retargeter(retargeter) if isinstance(retargeter, str) else retargeter
-        self.pd_config = pd or PDConfig(rate_hz=RATE_HZ)
+        self.pd_config = pd or pd_for_task(task)
         self.pd = BasePD(self.pd_config)
         self.codec = StateCodec(task)
         self.view = SceneView(task)
@@ -491,3 +510,36 @@ def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig
 def session_metadata(session: SessionConfig) -> dict:
     """The session settings for the dataset config."""
     return asdict(session)
+
+
+def record_policy_episode(task, policy: Callable[[Any], Any], action_noise: float = 0.0, seed: int = 0,
+                          max_steps: int | None = None, teacher: str = "expert") -> Episode:
+    """One demo from a policy (``policy(obs (1, D) tensor) -> (1, 52)``), optionally with action noise.
+
+    Gaussian noise of scale ``action_noise`` (the thesis's tau'_sa = pi*(s) + a_n); no hand frames (NaN, invalid).
+    """
+    import torch
+
+    codec = StateCodec(task)
+    rng = np.random.default_rng(seed)
+    obs = task.reset()
+    b = EpisodeBuilder(obs[0].numpy(), codec.flatten(task))
+    subtask = 0
+    for _ in range(int(max_steps or task.max_episode_steps)):
+        with torch.inference_mode():
+            a = policy(obs)[0].double().cpu().numpy()
+        if action_noise > 0:
+            a = a + rng.normal(0.0, action_noise, a.shape)
+        a = np.clip(a, -1.0, 1.0)
+        obs, rew, term, trunc, info = task.step(torch.as_tensor(a, dtype=torch.float32)[None])
+        done = bool(term[0] or trunc[0])
+        subtask = 1 if bool(info["subtask_done"][0]) else subtask
+        b.add_step(a, (info["final_obs"] if done else obs)[0].numpy(), float(rew[0]), bool(term[0]),
+                   bool(trunc[0]), next_state=codec.flatten(task), success=bool(info["success"][0]),
+                   subtask=subtask, timestamp=len(b) / RATE_HZ)
+        if done:
+            break
+    ep = b.finish(teacher=teacher, source="policy", seed=seed)
+    ep.succeeded = bool(ep.success.any())
+    ep.extra = {"action_noise": action_noise, "final_state_is_reset": bool(ep.terminations[-1] or ep.truncations[-1])}
+    return ep

@@ -27,6 +27,7 @@ def make_teacher(task: str, k: int = 0, seed: int = 0, **kwargs) -> Teacher:
 
 def synth_episode(recorder: Recorder, teacher: Teacher, seed: int | None = None):
     """Record one synthetic demonstration (stops when the teacher's plan ends, or at the recorder's limit)."""
+    teacher.budget_s = 0.97 * recorder.max_steps / 60.0
     return record_episode(recorder, teacher, seed=seed, teacher=teacher.name, source="synthetic",
                           on_step=lambda r, res: "stop" if teacher.finished else None)
 

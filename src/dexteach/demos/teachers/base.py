@@ -29,8 +29,11 @@ N_J = len(SIM_JOINTS)
 
 
 def fingers(ff=0.0, mf=None, rf=None, lf=None, curl=None, thumb=0.0, spread=0.0) -> np.ndarray:
-    """Finger angles (20,): MCP flexion per finger (``mf``/``rf``/``lf`` default to ``ff``), PIP = ``curl``
-    (default 0.8 x MCP), thumb opposition + flexion in [0, 1], abduction ``spread``."""
+    """Finger angles (20,) from a few numbers.
+
+    MCP flexion per finger (mf/rf/lf default to ff), PIP = ``curl`` (default 0.8 x MCP), thumb opposition
+    + flexion in [0, 1], abduction ``spread``.
+    """
     a = np.zeros(N_J)
     for pre, v in (("FF", ff), ("MF", ff if mf is None else mf), ("RF", ff if rf is None else rf),
                    ("LF", ff if lf is None else lf)):
@@ -103,6 +106,7 @@ class Teacher:
         self.name = f"{self.task}-k{self.k}-s{self.strategy}"
         self._plan: list[Phase] | None = None
         self.finished = False
+        self.budget_s: float | None = None  # the plan is squeezed into this many seconds (the episode limit)
 
     # ---- what a task module provides
     def phases(self, view: SceneView) -> list[Phase]:
@@ -145,6 +149,10 @@ class Teacher:
             self._fingers = np.stack([OPEN, OPEN])
             self._yaw = np.zeros(2)
             self._plan = self.phases(view)
+            total = sum(p.duration for p in self._plan)
+            if self.budget_s and total > self.budget_s:
+                for p in self._plan:
+                    p.duration *= self.budget_s / total
             self._ends = np.cumsum([p.duration for p in self._plan])
             self._idx, self._from = -1, None
             self._lost_offset = np.zeros((2, 3))

@@ -1,6 +1,64 @@
-"""stub"""
-from dexteach.demos.teachers.base import Teacher
+"""Close the Door (inward) teacher: push both open leaves shut by their handle bars, following the arcs.
+
+The hands start outside the leaves, palms facing them. A person watches the leaf angles and keeps the
+fingers on the bar while it swings towards the centre. Strategies (k mod 3):
+
+0. lightly bent fingers on the bar, both hands together;
+1. fingers curled around the bar, the right hand first, the left one catching up;
+2. lightly bent hand that turns (yaw) with the leaf, pushing high on the bar, the left hand first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dexteach.demos.quat import rotvec_to_quat
+from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers
+
+CURL = fingers(0.9, thumb=0.3)
+LIGHT = fingers(0.6, thumb=0.2)
 
 
 class CloseDoorTeacher(Teacher):
+    """See the module docstring."""
+
     task = "close_door"
+
+    def palm_quat(self, side: str) -> np.ndarray:
+        """Palms facing each other (the right palm towards the teacher's left)."""
+        from dexteach.demos.quat import quat_mul, quat_to_matrix
+        from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT
+
+        distal = -quat_to_matrix(NEUTRAL_PALM_QUAT)[:, 2]
+        s = 1.0 if side == "right" else -1.0
+        return quat_mul(rotvec_to_quat(distal * s * np.pi / 2), NEUTRAL_PALM_QUAT)
+
+    def phases(self, view) -> list[Phase]:
+        s = self.strategy
+        fl = CURL if s == 1 else LIGHT
+        dz = 0.06 if s == 2 else float(self.rng.uniform(-0.03, 0.03))
+        follow_yaw = s == 2
+
+        def normal(h: int) -> tuple[np.ndarray, float]:
+            phi = view.qpos(f"door_hinge_{'right' if h == 0 else 'left'}")
+            return np.array([np.cos(phi), np.sin(phi) if h == 0 else -np.sin(phi), 0.0]), phi
+
+        def goal(off_r: float, off_l: float):
+            pos, yaw = [], []
+            for h, off in enumerate((off_r, off_l)):
+                n, phi = normal(h)
+                pos.append(view.handle(h) + n * off + [0, 0, dz])
+                yaw.append((np.pi / 2 - phi) * (-1 if h == 0 else 1) if follow_yaw else 0.0)
+            return Goal(np.stack(pos), ("tips", "tips"), np.stack([fl, fl]), np.array(yaw))
+
+        lead = {0: (0.0, 0.0), 1: (0.0, 1.0), 2: (1.0, 0.0)}[s]  # which hand waits (1 = late)
+        ph = [Phase("approach the bars", self.dur(0.8), lambda v: goal(0.05, 0.05))]
+        ph += self.hesitate()
+        ph += [Phase("touch the bars", self.dur(0.6), lambda v: goal(0.02, 0.02))]
+        if any(lead):
+            ph += [Phase("one hand pushes first", self.dur(1.0),
+                         lambda v: goal(0.02 - 0.05 * (1 - lead[0]), 0.02 - 0.05 * (1 - lead[1])))]
+        ph += self.glitch()
+        ph += [Phase("push closed", self.dur(2.2), lambda v: goal(-0.05, -0.05))]
+        ph += [Phase("hold", self.dur(0.4), None)]
+        return ph

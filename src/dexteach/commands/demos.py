@@ -1,0 +1,297 @@
+"""``dexteach demos ...``: record, synthesise, inspect, replay, filter, plot and export demonstrations."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import tyro
+
+from dexteach.errors import DexteachError, check_choice
+
+
+def _task_names() -> list[str]:
+    from dexteach.tasks import TASKS
+
+    return list(TASKS)
+
+
+def _load(path: Path, task: str | None = None):
+    from dexteach.demos import load_demos
+
+    return load_demos(path, expect_task=task)
+
+
+def _default_out(task: str, kind: str) -> Path:
+    import time
+
+    return Path("demos") / f"{task}__{kind}__{time.strftime('%Y%m%d-%H%M%S')}.hdf5"
+
+
+@dataclass
+class RecordCmd:
+    """Record demonstrations from a hand-tracking source (keys on a TTY; see `dexteach.demos.record`)."""
+
+    task: str
+    """Task name (see `dexteach tasks`)."""
+    source: str = "scripted"
+    """Hand source: replay:FILE (npz or demo HDF5), scripted, leap or mediapipe[:CAMERA]."""
+    out: Path | None = None
+    """Output demo file (default demos/{task}__record__{time}.hdf5)."""
+    episodes: int = 1
+    """Episodes to record."""
+    retargeter: Literal["thesis", "signed"] = "thesis"
+    """Finger retargeter: Table A.1 (thesis) or signed angles."""
+    max_steps: int | None = None
+    """Steps per episode (default the task's episode length; a replay source stops at its end)."""
+    seed: int = 0
+    """Env seed."""
+    viewer: bool = True
+    """Open a live MuJoCo viewer when a display exists."""
+    teacher: str = ""
+    """Name of the demonstrator (stored per episode)."""
+
+    def run(self) -> int:
+        """Record and save."""
+        from dexteach.demos import save_demos
+        from dexteach.demos.record import SessionConfig, make_dataset, record_session, session_metadata
+        from dexteach.demos.retarget import make_retargeter
+        from dexteach.demos.sources import Sampler, make_source
+        from dexteach.tasks import make_vec
+
+        check_choice("task", self.task, _task_names())
+        if self.episodes < 1:
+            raise DexteachError("--episodes must be >= 1")
+        src = make_source(self.source)
+        max_steps = self.max_steps
+        if max_steps is None and hasattr(src, "frames") and hasattr(src, "__len__"):
+            max_steps = len(src)  # a replayed recording ends with its frames
+        task = make_vec(self.task, 1, seed=self.seed)
+        rt = make_retargeter(self.retargeter)
+        session = SessionConfig(self.episodes, max_steps, self.viewer)
+        with src:
+            episodes = record_session(task, Sampler(src), rt, session, teacher=self.teacher)
+        if not episodes:
+            print("no episodes recorded")
+            return 1
+        out = self.out or _default_out(self.task, "record")
+        path = save_demos(make_dataset(task, episodes, rt, {}, {"source": self.source,
+                                                                "session": session_metadata(session)}), out)
+        print(f"wrote {path} ({len(episodes)} episodes)")
+        return 0
+
+
+@dataclass
+class SynthCmd:
+    """Synthesise demos: scripted imperfect teachers (default) or a trained policy (--expert)."""
+
+    task: str
+    """Task name."""
+    out: Path
+    """Output demo file."""
+    count: int = 6
+    """Number of demonstrations (teacher k = 0..count-1: different strategies)."""
+    seed: int = 0
+    """Base seed (demo i uses seed * 1000 + i)."""
+    retargeter: Literal["thesis", "signed"] = "thesis"
+    """Finger retargeter used on the teachers' hand frames."""
+    expert: Path | None = None
+    """A `dexteach train` run dir: record demos from its policy (mean actions) instead of the teachers."""
+    action_noise: float = 0.0
+    """Gaussian noise scale added to expert actions (only with --expert)."""
+
+    def run(self) -> int:
+        """Record ``count`` demos and save them."""
+        import torch
+
+        from dexteach.demos import save_demos
+        from dexteach.demos.record import Recorder, make_dataset, record_policy_episode
+        from dexteach.demos.retarget import make_retargeter
+        from dexteach.demos.teachers import make_teacher, synth_episode
+        from dexteach.tasks import make_vec
+
+        check_choice("task", self.task, _task_names())
+        if self.count < 1:
+            raise DexteachError("--count must be >= 1")
+        if self.action_noise < 0:
+            raise DexteachError("--action-noise must be >= 0")
+        if self.action_noise and self.expert is None:
+            raise DexteachError("--action-noise needs --expert")
+        torch.set_num_threads(1)
+        task = make_vec(self.task, 1, seed=self.seed)
+        rt = make_retargeter(self.retargeter)
+        episodes = []
+        if self.expert is not None:
+            policy = _load_policy(self.expert, self.task, task)
+            for i in range(self.count):
+                episodes.append(record_policy_episode(task, policy, self.action_noise, seed=self.seed * 1000 + i,
+                                                      teacher=f"expert:{self.expert.name}"))
+            extra = {"expert": str(self.expert), "action_noise": self.action_noise}
+        else:
+            rec = Recorder(task, rt)
+            for i in range(self.count):
+                episodes.append(synth_episode(rec, make_teacher(self.task, i, self.seed * 1000 + i),
+                                              seed=self.seed * 1000 + i))
+            extra = {"teachers": "scripted", "pd": rec.pd_config.to_dict()}
+        path = save_demos(make_dataset(task, episodes, rt, {}, extra), self.out)
+        for i, ep in enumerate(episodes):
+            print(f"demo {i}: {ep.teacher} {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
+                  f"reach {'yes' if ep.subtask.any() else 'no'}, success {ep.succeeded}")
+        print(f"wrote {path} ({len(episodes)} demos of {self.task})")
+        return 0
+
+
+def _load_policy(run_dir: Path, task_name: str, task):
+    from dexteach.commands.train import _load_run
+    from dexteach.rl.actor_critic import ActorCritic
+    from dexteach.rl.runio import CHECKPOINT, load_checkpoint
+
+    cfg, _ = _load_run(run_dir)
+    if cfg.task != task_name:
+        raise DexteachError(f"{run_dir} trained task {cfg.task!r}, not {task_name!r}")
+    if not (run_dir / CHECKPOINT).is_file():
+        raise DexteachError(f"no checkpoint in {run_dir}")
+    policy = ActorCritic(task.obs_dim, task.action_dim, cfg.policy, cfg.ppo.squared_std)
+    policy.load_state_dict(load_checkpoint(run_dir / CHECKPOINT)["ppo"]["policy"])
+    return lambda obs: policy.mean(obs).clamp(-1, 1)
+
+
+@dataclass
+class InfoCmd:
+    """Summarise a demo file: per episode and per subtask."""
+
+    path: tyro.conf.Positional[Path]
+    """Demo file."""
+    task: str | None = None
+    """Fail unless the file holds demos of this task."""
+    json: bool = False
+    """Print JSON instead of text."""
+
+    def run(self) -> int:
+        """Print the summary."""
+        ds = _load(self.path, self.task)
+        rows = []
+        for i, ep in enumerate(ds.episodes):
+            sub = {name: {"steps": int((ep.subtask == s).sum()),
+                          "return": float(ep.rewards[ep.subtask == s].sum())} for s, name in enumerate(ds.subtasks)}
+            lost = (~ep.hand_valid.any(-1)).sum(0).tolist()
+            rows.append({"episode": i, "teacher": ep.teacher, "steps": ep.num_steps,
+                         "return": float(ep.rewards.sum()), "succeeded": ep.succeeded, "subtasks": sub,
+                         "tracking_lost_steps": lost})
+        meta = {"task": ds.task, "episodes": ds.num_episodes, "retargeter": ds.retargeter,
+                "filter": ds.filter_params, "git_commit": ds.git_commit}
+        if self.json:
+            print(json.dumps({**meta, "per_episode": rows}, indent=2))
+            return 0
+        print(f"{self.path}: {ds.task}, {ds.num_episodes} episodes, retargeter {ds.retargeter or '-'}, "
+              f"filter {ds.filter_params or 'none'}")
+        for r in rows:
+            subs = "  ".join(f"{n}: {v['steps']} steps / {v['return']:.1f}" for n, v in r["subtasks"].items())
+            print(f"  [{r['episode']}] {r['teacher'] or '-'}: {r['steps']} steps, return {r['return']:.1f}, "
+                  f"success {r['succeeded']}, lost R/L {r['tracking_lost_steps']}; {subs}")
+        return 0
+
+
+@dataclass
+class ReplayCmd:
+    """Replay a recorded episode by states (exact) or by actions (reports divergence)."""
+
+    path: tyro.conf.Positional[Path]
+    """Demo file."""
+    task: str | None = None
+    """Fail unless the file holds demos of this task."""
+    mode: Literal["states", "actions"] = "states"
+    """states: exact state replay; actions: open loop from the reset."""
+    episode: int = 0
+    """Episode index."""
+    raw: bool = False
+    """With --mode actions: replay actions_raw instead of the (possibly filtered) actions."""
+    video: Path | None = None
+    """Also write env 0 to this MP4."""
+
+    def run(self) -> int:
+        """Replay and print the max errors."""
+        from dexteach.demos.replay import replay_episode
+
+        r = replay_episode(_load(self.path, self.task), self.episode, self.mode, raw=self.raw, video=self.video)
+        print(json.dumps({"episode": self.episode, "mode": self.mode, "steps": int(r.obs_err.size),
+                          "max_obs_err": r.max_obs_err, "max_state_err": r.max_state_err,
+                          "return": float(r.rewards.sum())}))
+        return 0
+
+
+@dataclass
+class FilterCmd:
+    """Apply the thesis filters (eq 15-16) to actions_raw; raw actions are kept, so it can be re-run."""
+
+    path: tyro.conf.Positional[Path]
+    """Demo file."""
+    a_threshold: float = 0.02
+    """Eq 15: components with |a| below this become 0."""
+    epsilon: float = 0.1
+    """Eq 16: components farther than this from their neighbours' mean are replaced by it."""
+    k: int = 6
+    """Eq 16: number of neighbours."""
+    neighbourhood: Literal["time", "state"] = "time"
+    """Neighbours in time or in observation space."""
+    out: Path | None = None
+    """Output file (default: overwrite the input, atomically)."""
+
+    def run(self) -> int:
+        """Filter and save."""
+        from dexteach.demos import save_demos
+        from dexteach.demos.filters import FilterConfig
+
+        ds = _load(self.path)
+        f = ds.filtered(FilterConfig(self.a_threshold, self.epsilon, self.k, self.neighbourhood))
+        path = save_demos(f, self.out or self.path)
+        changed = np.mean([np.mean(ep.actions != ep.actions_raw) for ep in f.episodes])
+        print(f"wrote {path}: {f.num_episodes} episodes filtered ({changed:.1%} of action components changed)")
+        return 0
+
+
+@dataclass
+class PlotCmd:
+    """The thesis Fig. 4: first principal component of the actions over time, raw vs filtered."""
+
+    path: tyro.conf.Positional[Path]
+    """Demo file (filter it first to see a difference)."""
+    out: Path = Path("demos_pca.png")
+    """Output PNG."""
+
+    def run(self) -> int:
+        """Plot."""
+        from dexteach.demos.plot import plot_action_pca
+
+        print(f"wrote {plot_action_pca(_load(self.path), self.out)}")
+        return 0
+
+
+@dataclass
+class ExportCmd:
+    """Export demos to robomimic HDF5, a Minari dataset or LeRobot."""
+
+    path: tyro.conf.Positional[Path]
+    """Demo file."""
+    format: Literal["robomimic", "minari", "lerobot"]
+    """Target format."""
+    out: str
+    """robomimic: output .hdf5; minari: dataset id (e.g. dexteach/task/teacher-v0); lerobot: root folder."""
+
+    def run(self) -> int:
+        """Export."""
+        from dexteach.demos import export
+        from dexteach.demos.dataset import export_minari
+
+        ds = _load(self.path)
+        if self.format == "robomimic":
+            print(f"wrote {export.export_robomimic(ds, self.out)}")
+        elif self.format == "minari":
+            out = export_minari(ds, self.out)
+            print(f"created Minari dataset {self.out} at {out.storage.data_path}")
+        else:
+            export.export_lerobot(ds, self.out)
+        return 0

@@ -1,0 +1,103 @@
+"""Replay a recorded episode in the sim: by states (exact) or by actions (open loop, with a divergence report).
+
+``states``: before each step the stored sim state is written back (`StateCodec.restore`) and the stored action
+(``actions_raw``, what was sent) is applied, so every step starts exactly where the recording was; the
+observations must match the stored
+ones bit for bit (same build, same config). ``actions``: one reset, then the actions open loop (``actions`` as
+trained on, i.e. filtered ones when a filter ran, or ``actions_raw``); the per-step max |obs| and |state|
+errors show how far the result drifts. Either mode can render env 0 to a video.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dexteach.demos.dataset import DemoDataset
+from dexteach.demos.record import StateCodec
+from dexteach.errors import DexteachError, check_choice
+
+
+@dataclass
+class ReplayReport:
+    """Per-step max abs errors against the recording: obs_err (T,), state_err (T,) (NaN where not comparable)."""
+
+    mode: str
+    obs_err: np.ndarray
+    state_err: np.ndarray
+    rewards: np.ndarray
+
+    @property
+    def max_obs_err(self) -> float:
+        """Largest observation error over the episode."""
+        return float(np.nanmax(self.obs_err)) if self.obs_err.size else 0.0
+
+    @property
+    def max_state_err(self) -> float:
+        """Largest state error over the episode (NaN-safe)."""
+        v = self.state_err[np.isfinite(self.state_err)]
+        return float(v.max()) if v.size else 0.0
+
+
+def task_for(dataset: DemoDataset, seed: int | None = None):
+    """A 1-env task built like the one the dataset was recorded in."""
+    from dexteach.tasks import TASKS, make_vec
+
+    if dataset.task not in TASKS:
+        raise DexteachError(f"demo file is for task {dataset.task!r}, which this build does not know")
+    cfg = dict((dataset.config or {}).get("task_config", {}))
+    task = make_vec(dataset.task, 1, seed=seed or 0, **cfg)
+    if task.obs_dim != dataset.obs_dim:
+        raise DexteachError(f"task {dataset.task} has obs_dim {task.obs_dim}, the demos {dataset.obs_dim}")
+    return task
+
+
+def replay_episode(dataset: DemoDataset, index: int = 0, mode: str = "states", raw: bool = False,
+                   video: str | os.PathLike | None = None, task=None) -> ReplayReport:
+    """Replay episode ``index`` (see the module docstring); ``raw``: open-loop replay of ``actions_raw``."""
+    import torch
+
+    check_choice("replay mode", mode, ("states", "actions"))
+    if not 0 <= index < dataset.num_episodes:
+        raise DexteachError(f"episode {index} does not exist (the file has {dataset.num_episodes})")
+    ep = dataset.episodes[index]
+    task = task or task_for(dataset, ep.seed)
+    codec = StateCodec(task)
+    if ep.states.shape[1] != codec.size:
+        raise DexteachError(f"episode {index} stores {ep.states.shape[1]} state values, the task has {codec.size}")
+    actions = ep.actions_raw if (raw or mode == "states") else ep.actions  # states: what was actually sent
+    renderer, frames = None, []
+    if video is not None:
+        from dexteach.render import FrameRenderer
+
+        renderer = FrameRenderer(task)
+    task.reset()
+    obs_err, state_err, rewards = np.zeros(ep.num_steps), np.full(ep.num_steps, np.nan), np.zeros(ep.num_steps)
+    final_reset = bool(ep.extra.get("final_state_is_reset", False))
+    try:
+        for t in range(ep.num_steps):
+            if mode == "states":
+                codec.restore(task, ep.states[t])
+            if renderer is not None and t % 2 == 0:
+                frames.append(renderer.frame())
+            obs, rew, term, trunc, info = task.step(torch.as_tensor(actions[t], dtype=torch.float32)[None])
+            done = bool(term[0] or trunc[0])
+            o = (info["final_obs"] if done else obs)[0].numpy()
+            obs_err[t] = float(np.abs(o - ep.obs[t + 1]).max())
+            rewards[t] = float(rew[0])
+            if not (done or (final_reset and t == ep.num_steps - 1)):
+                state_err[t] = float(np.abs(codec.flatten(task) - ep.states[t + 1]).max())
+            if done and t < ep.num_steps - 1 and mode == "actions":
+                obs_err[t + 1:] = np.nan
+                break
+    finally:
+        if renderer is not None:
+            renderer.close()
+    if video is not None:
+        from dexteach.render import write_video
+
+        write_video(Path(video), frames, fps=30)
+    return ReplayReport(mode, obs_err, state_err, rewards)

@@ -1,0 +1,87 @@
+"""Learning curves from run directories: normalised return (or any logged scalar) against env steps.
+
+Runs are grouped by (task, method) from their ``config.json``; each group is drawn as the mean over its seeds
+with a +-1 std band, as the thesis's figures; IBC-RL subtask switches are marked with dotted lines. The plot
+reads only ``metrics.jsonl``, so it works on finished, running or interrupted runs.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from dexteach.errors import DexteachError
+
+
+def read_metrics(run_dir: Path) -> tuple[dict, list[dict]]:
+    """(config, metric rows) of one run; one clear error if the dir is not a run."""
+    run_dir = Path(run_dir)
+    cfg_path, met_path = run_dir / "config.json", run_dir / "metrics.jsonl"
+    if not met_path.is_file():
+        raise DexteachError(f"{run_dir} has no metrics.jsonl (is it a dexteach train run dir?)")
+    cfg = json.loads(cfg_path.read_text()) if cfg_path.is_file() else {}
+    rows = []
+    for line in met_path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:  # a line cut by a kill: skip it
+            continue
+    return cfg, rows
+
+
+def _curve(rows: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
+    pts = [(r["env_steps"], r[metric]) for r in rows if r.get(metric) is not None and "env_steps" in r]
+    if not pts:
+        return np.zeros(0), np.zeros(0)
+    x, y = np.asarray(pts, dtype=float).T
+    return x, y
+
+
+def plot_runs(run_dirs: list[Path], out: Path, metric: str = "normalised_return", title: str | None = None) -> Path:
+    """Write a PNG of ``metric`` against env steps for the given runs (grouped by task and method)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
+    switches: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for d in run_dirs:
+        cfg, rows = read_metrics(d)
+        key = (cfg.get("task", "?"), cfg.get("method", "?"))
+        x, y = _curve(rows, metric)
+        if len(x):
+            groups[key].append((x, y))
+        steps_at = {r["iteration"]: r.get("env_steps") for r in rows if "env_steps" in r}
+        for r in rows:
+            for ev in r.get("events", []):
+                if ev.get("event") == "subtask_switch" and steps_at.get(ev["iteration"]) is not None:
+                    switches[key].append(steps_at[ev["iteration"]])
+    if not groups:
+        raise DexteachError(f"no {metric!r} values in {', '.join(map(str, run_dirs))} yet")
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    for (task, method), curves in sorted(groups.items()):
+        grid = np.unique(np.concatenate([c[0] for c in curves]))
+        ys = np.stack([np.interp(grid, x, y, left=np.nan, right=np.nan) for x, y in curves])
+        mean, std = np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
+        (line,) = ax.plot(grid, mean, label=f"{method} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
+        ax.fill_between(grid, mean - std, mean + std, alpha=0.2, color=line.get_color())
+        for s in switches[(task, method)]:
+            ax.axvline(s, color=line.get_color(), ls=":", lw=1)
+    tasks = sorted({t for t, _ in groups})
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(metric.replace("_", " "))
+    ax.set_title(title or ", ".join(tasks))
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out)
+    return out

@@ -1,0 +1,32 @@
+"""Each task's scripted imperfect teacher: reward rises over the demo (one short demo per task, fixed seed)."""
+
+import numpy as np
+import pytest
+import torch
+
+from dexteach.demos.record import Recorder
+from dexteach.demos.teachers import TEACHERS, make_teacher, synth_episode
+
+torch.set_num_threads(1)
+# (task, k): a demonstrator whose strategy reaches the reach subtask for this seed
+CASES = [("grasp_and_place", 0), ("open_scissors", 1), ("close_door", 1), ("swing_cup", 0)]
+
+
+@pytest.mark.parametrize("task_name,k", CASES)
+def test_teacher_demo_reward_rises(task_name, k):
+    from dexteach.tasks import make_vec
+
+    task = make_vec(task_name, 1, nthread=1)
+    teacher = make_teacher(task_name, k, seed=k)
+    ep = synth_episode(Recorder(task, "thesis"), teacher, seed=k)
+    q = ep.num_steps // 4
+    assert ep.rewards[-q:].mean() > ep.rewards[:q].mean()
+    assert ep.subtask.any() and ep.subtask[0] == 0  # the reach predicate held at some point
+    assert np.all(np.diff(ep.subtask) >= 0)  # labels only move forward
+    assert ep.teacher == teacher.name and ep.hand_valid.any()
+
+
+def test_teachers_registered_and_distinct():
+    assert set(TEACHERS) == {"grasp_and_place", "open_scissors", "close_door", "swing_cup"}
+    a, b = make_teacher("close_door", 0, 0), make_teacher("close_door", 1, 0)
+    assert a.strategy != b.strategy and a.name != b.name
