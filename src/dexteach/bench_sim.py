@@ -4,8 +4,9 @@ Both run in the same process on the same compiled model, in alternating rounds (
 that a noisy neighbour hits both alike; the reported ratio is the median of the per-round ratios. The env
 replays a fixed random-action sequence from a fixed state; the raw ceiling steps a second ``mujoco.batch``
 with the same substeps from exactly the states and controls the env's engine saw (written untimed before each
-call; only ``Batch.step`` is timed, with the same persistent batch and end-of-step stage as the backend). So both do the same physics, and the env figure adds action mapping,
-observations, rewards, success/failure and auto-resets.
+call; only ``Batch.step`` is timed, with the same persistent batch and end-of-step stage as the backend). So
+both do the same physics, and the env figure adds action mapping, observations, rewards, success/failure and
+auto-resets.
 """
 
 from __future__ import annotations

@@ -68,7 +68,10 @@ def write_video(path: str | Path, frames: Iterator[np.ndarray] | list[np.ndarray
 
 
 def rollout_frames(task, policy: Callable, steps: int, every: int = 2, **renderer_kw) -> Iterator[np.ndarray]:
-    """Step ``task`` with ``policy(obs) -> actions`` and yield a frame of env 0 every ``every`` steps."""
+    """Step ``task`` with ``policy(obs) -> actions`` and yield a frame of env 0 every ``every`` steps.
+
+    Stops when env 0's episode ends (the env would show its reset state next).
+    """
     import torch
 
     r = FrameRenderer(task, **renderer_kw)
@@ -77,7 +80,9 @@ def rollout_frames(task, policy: Callable, steps: int, every: int = 2, **rendere
         yield r.frame()
         for i in range(steps):
             with torch.inference_mode():
-                obs, *_ = task.step(policy(obs))
+                obs, _, term, trunc, _ = task.step(policy(obs))
+            if bool(term[0] or trunc[0]):
+                break
             if (i + 1) % every == 0:
                 yield r.frame()
     finally:

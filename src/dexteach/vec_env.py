@@ -14,7 +14,9 @@ import torch
 
 @runtime_checkable
 class VecEnv(Protocol):
-    """Shapes: obs (N, obs_dim) float32; actions (N, action_dim) in [-1, 1]; reward (N,) float32;
+    """A batched env.
+
+    Shapes: obs (N, obs_dim) float32; actions (N, action_dim) in [-1, 1]; reward (N,) float32;
     terminated / truncated (N,) bool.
 
     ``info`` always holds:

@@ -214,3 +214,13 @@ def test_hands_collide_with_each_other_and_base_slides_are_world_axes():
     assert forearm[1] == pytest.approx(0.2 - 0.38, abs=1e-3)  # moved along world y only
     sides = {(m.geom(c.geom1).name[:3], m.geom(c.geom2).name[:3]) for c in d.contact[: d.ncon]}
     assert ("rh/", "lh/") in sides or ("lh/", "rh/") in sides
+
+
+def test_stepping_under_inference_mode_then_resetting_outside():
+    env = dexteach.make_vec("open_scissors", 2, preset="thesis")
+    env.reset()
+    with torch.inference_mode():
+        for _ in range(3):
+            env.step(torch.zeros(2, 52))
+    obs = env.reset()  # must not raise on inference tensors
+    assert obs.shape == (2, 417)

@@ -25,6 +25,7 @@ the two engines closer); ``self.model`` stays the task's model (rendering, `data
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
@@ -153,8 +154,8 @@ class WarpBackend:
             for f in STATE_FIELDS + OUTPUT_FIELDS:
                 self._views[f] = wp.to_torch(getattr(self._d, f))
             self._overflow_flags = wp.to_torch(self._d.overflow)  # (N,) int32 OverflowType bits, sticky in MJW
-            self._keys = wp.to_torch(wp.full(self.num_envs, -1, dtype=int))
-            self._keys_wp = wp.from_torch(self._keys)
+            self._keys = torch.full((self.num_envs,), -1, dtype=torch.int32, device=self.device)
+            self._keys_wp = wp.from_torch(self._keys)  # keeps a reference to the torch buffer
         self._graphs: dict[int, wp.Graph] = {}
         self._cap_stream = wp.Stream(self.wp_device) if (self._is_cuda and self.graph) else None
         self._row_cache: tuple[int, dict[str, np.ndarray], dict[str, torch.Tensor]] | None = None
@@ -173,8 +174,6 @@ class WarpBackend:
 
     def _scope(self):
         """Device scope, and on CUDA torch's current stream, so warp work is ordered with torch's."""
-        import contextlib
-
         stack = contextlib.ExitStack()
         stack.enter_context(wp.ScopedDevice(self.wp_device))
         if self._is_cuda:
@@ -187,8 +186,11 @@ class WarpBackend:
         with self._scope():
             scratch = self._make_data(1)
             mjw.step(self._m, scratch)
-        stream = self._cap_stream
-        with wp.ScopedDevice(self.wp_device), wp.ScopedCapture(device=self.wp_device, stream=stream) as cap:
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(wp.ScopedDevice(self.wp_device))
+            if self._cap_stream is not None:  # CUDA: capture on our own stream (torch's may be the legacy default)
+                stack.enter_context(wp.ScopedStream(self._cap_stream))
+            cap = stack.enter_context(wp.ScopedCapture(device=self.wp_device))
             self._d.overflow.zero_()
             for _ in range(nstep):
                 mjw.step(self._m, self._d)

@@ -292,7 +292,7 @@ class BimanualTask(ABC):
         self.backend.step(self.substeps)
         self.global_step += 1
         self.episode_step += 1
-        self.last_actions = a
+        self.last_actions.copy_(a)  # in place: the buffers stay normal tensors under inference_mode
         src = self._source()
         q = self._quantities(src)
         bad = self._unstable(src, time_before)
@@ -343,7 +343,7 @@ class BimanualTask(ABC):
         info["final_obs"] = obs.clone()
         self.backend.write_rows_masked(done, self._home_rows)
         self.episode_step.masked_fill_(done, 0)
-        self.last_actions = self.last_actions.masked_fill(done[:, None], 0.0)
+        self.last_actions.masked_fill_(done[:, None], 0.0)
         start = self._home_obs.expand_as(obs)
         if self.cfg.obs_noise[1] > 0:
             start = start + self._obs_noise
@@ -457,7 +457,7 @@ class BimanualTask(ABC):
             sign = torch.randint(0, 2, (n, dim), generator=self._gen) * 2 - 1
             val = (mag * sign).to(self.device)
             if ids is None:
-                setattr(self, attr, val)
+                getattr(self, attr).copy_(val)
             else:
                 getattr(self, attr)[ids] = val
 

@@ -1,22 +1,31 @@
 """Open the Scissors teacher: push the two handle rings apart about the vertical hinge.
 
 Both hands are right-hand models, palm down, fingers towards -x: the right hand's index finger and the left
-hand's little finger are the ones next to the 3 cm gap between the rings. Strategies (k mod 3):
+hand's little finger are the ones next to the 3 cm gap between the rings. Opening (theta up) swings the moving
+(right, +y) ring towards +y. The episode is short (2.5 s), so a person goes fairly straight for the gap.
+Strategies (k mod 3):
 
-0. the right index points down into the gap and pushes the moving ring towards +y; the left hand presses the
-   fixed ring onto the table;
-1. mirrored: the left little finger pushes the fixed ring towards -y while the right hand pins the moving ring;
-2. both fingers in the gap, spreading the rings apart, after a hesitant re-grasp.
+0. the right index finger goes down into the gap and pushes the moving ring towards +y; the left hand presses
+   the fixed ring onto the table;
+1. the right hand first presses its fingertips onto the moving ring and tries to drag it sideways (it slips),
+   then lifts, puts the index finger into the gap and pushes, overshooting;
+2. a hesitant re-grasp: the index finger lands on top of the ring, lifts, then goes into the gap from a high
+   detour and pushes; the left hand holds the fixed ring with its little finger hooked into the gap.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from dexteach.demos.joints import JOINT_INDEX
 from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers
 
 PRESS = fingers(1.0, thumb=0.8)
-R_POINT = L_POINT = fingers(1.5, curl=0.0, thumb=1.0)  # fingers straight down: one in the gap, the rest on the ring
+POINT = fingers(1.5, curl=0.7, thumb=1.0)  # a fist with the index finger pointing straight down
+POINT[JOINT_INDEX["FFJ1"]] = 0.0
+REST = fingers(1.3, curl=0.4, thumb=0.9)
+FLAT = fingers(0.9, curl=0.5, thumb=0.6)
+TABLE_Z = 0.6
 
 
 class OpenScissorsTeacher(Teacher):
@@ -26,33 +35,37 @@ class OpenScissorsTeacher(Teacher):
 
     def phases(self, view) -> list[Phase]:
         hr, hl = (lambda: view.handle(0)), (lambda: view.handle(1))
-        j = self.jitter
-        dz = 0.05 + float(self.rng.uniform(0.0, 0.04))
-        gap = lambda: 0.5 * (hr() + hl())  # noqa: E731
         s = self.strategy
-        push_r, push_l = s in (0, 2), s in (1, 2)
-        fr = R_POINT if push_r else PRESS
-        fl = L_POINT if push_l else PRESS
+        j = self.jitter(0.003) * [1, 1, 0]
+        reach = 0.075 + float(self.rng.uniform(0.0, 0.03)) + (0.02 if s == 1 else 0.0)  # how far the push goes
+        fl = FLAT if s == 2 else PRESS
 
-        def pos(lower: float, push: float):
-            g = gap()
-            right = (g + [0.01, 0.0, 0.0] + [0, push, lower]) if push_r else hr() + [0, 0, lower - 0.008]
-            left = (g + [0.01, 0.0, 0.0] + [0, -push, lower]) if push_l else hl() + [0, 0, lower - 0.008]
-            if push_r and push_l:
-                right, left = right + [0, 0.008, 0], left - [0, 0.008, 0]
-            return np.stack([right + j(0.002) * [1, 1, 0], left])
+        def gap(dz: float, push: float = 0.0):
+            """The right index tip: over / in the gap (beside the fixed ring, which stays put), pushed by ``push``."""
+            f = hl()
+            return np.array([f[0] + 0.012, f[1] + 0.043 + push, TABLE_Z + dz]) + j
 
-        poi = ("ff" if push_r else "tips", "lf" if push_l else "tips")
-        ph = [Phase("hover over the rings", self.dur(1.0), lambda v: Goal(pos(dz + 0.02, 0.0), poi,
-                                                                          np.stack([fr, fl])))]
-        ph += self.hesitate()
-        if s == 2:  # re-grasp: go down, lift again, go down
-            ph += [Phase("first try", self.dur(0.6), lambda v: Goal(pos(0.01, 0.0), poi, np.stack([fr, fl]))),
-                   Phase("re-grasp", self.dur(0.5), lambda v: Goal(pos(0.04, 0.0), poi, np.stack([fr, fl])))]
-        ph += [Phase("fingers into the gap", self.dur(0.8), lambda v: Goal(pos(0.008, 0.0), poi,
-                                                                           np.stack([fr, fl])))]
-        ph += self.glitch(hand=1 if push_r else 0)
-        ph += [Phase("push the rings apart", self.dur(1.2), lambda v: Goal(pos(0.004, 0.035), poi,
-                                                                           np.stack([fr, fl])))]
-        ph += [Phase("hold", self.dur(0.3), None)]
+        def hold_fixed(dz: float = -0.012):
+            return hl() + ([0.0, 0.02, dz] if s == 2 else [0.01, -0.005, dz])
+
+        def goal(right, left=None, fr=POINT, poi="ff"):
+            left = hold_fixed() if left is None else left
+            return Goal(np.stack([right, left]), (poi, "lf" if s == 2 else "tips"), np.stack([fr, fl]))
+
+        ph = [Phase("reach over the gap", self.dur(0.6), lambda v: goal(gap(0.04), hold_fixed(0.02)))]
+        ph += self.hesitate(p=0.3)
+        if s == 1:  # drag by friction first: the fingertips slip over the ring
+            ph += [Phase("press on the ring", self.dur(0.35), lambda v: goal(hr() + [0.0, 0.0, -0.008], fr=PRESS,
+                                                                             poi="tips")),
+                   Phase("drag (slips)", self.dur(0.3), lambda v: goal(hr() + [0.0, 0.03, -0.004], fr=PRESS,
+                                                                       poi="tips")),
+                   Phase("lift off", self.dur(0.25), lambda v: goal(gap(0.035)))]
+        elif s == 2:  # lands on top of the ring, lifts, comes in from higher up
+            ph += [Phase("first try (on the ring)", self.dur(0.3), lambda v: goal(gap(0.012, 0.012))),
+                   Phase("re-grasp", self.dur(0.3), lambda v: goal(gap(0.06, -0.01)))]
+        ph += [Phase("index into the gap", self.dur(0.45), lambda v: goal(gap(-0.004)))]
+        ph += self.glitch(hand=1, p=0.3)
+        ph += [Phase("push the moving ring", self.dur(0.9), lambda v: goal(gap(-0.004, reach)))]
+        ph += [Phase("rest the fingers on the ring", self.dur(0.35), lambda v: goal(
+            hr() + [0.0, -0.005, 0.012], fr=REST, poi="tips"))]
         return ph
