@@ -1,8 +1,8 @@
 """The 20 actuated Shadow-hand joints (OpenAI naming, J0 distal) and the per-hand action layout.
 
-Names, order and ranges are those of the actuators in Gymnasium-Robotics' ``hand/shared.xml``
-(``robot0:A_WRJ1`` ... ``robot0:A_THJ0``). The coupled distal joints FFJ0/MFJ0/RFJ0/LFJ0 have no actuator: the
-sim's tendons make them follow J1, so retargeters output J1 only.
+Names and order come from `dexteach.sim.constants`; the ranges are read from the actuators of the installed
+Gymnasium-Robotics hand model (``robot0:A_WRJ1`` ... ``robot0:A_THJ0``). The coupled distal joints
+FFJ0/MFJ0/RFJ0/LFJ0 have no actuator: the sim's tendons make them follow J1, so retargeters output J1 only.
 
 Per hand the action is 26-d: [0:3] base force, [3:6] base torque, [6:26] joint targets in [-1, 1] mapped
 linearly onto the ranges below; the right hand comes first (52-d in total).
@@ -10,30 +10,32 @@ linearly onto the ranges below; the right hand comes first (52-d in total).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from dexteach.errors import DexteachError
+from dexteach.sim.constants import ACTUATED, SOURCE_PREFIX
 
-SIM_JOINTS: tuple[str, ...] = (
-    "WRJ1", "WRJ0",
-    "FFJ3", "FFJ2", "FFJ1",
-    "MFJ3", "MFJ2", "MFJ1",
-    "RFJ3", "RFJ2", "RFJ1",
-    "LFJ4", "LFJ3", "LFJ2", "LFJ1",
-    "THJ4", "THJ3", "THJ2", "THJ1", "THJ0",
-)  # fmt: skip
+SIM_JOINTS: tuple[str, ...] = ACTUATED
 JOINT_INDEX = {n: i for i, n in enumerate(SIM_JOINTS)}
 
-_RANGES = {
-    "WRJ1": (-0.489, 0.14), "WRJ0": (-0.698, 0.489),
-    "FFJ3": (-0.349, 0.349), "FFJ2": (0.0, 1.571), "FFJ1": (0.0, 1.571),
-    "MFJ3": (-0.349, 0.349), "MFJ2": (0.0, 1.571), "MFJ1": (0.0, 1.571),
-    "RFJ3": (-0.349, 0.349), "RFJ2": (0.0, 1.571), "RFJ1": (0.0, 1.571),
-    "LFJ4": (0.0, 0.785), "LFJ3": (-0.349, 0.349), "LFJ2": (0.0, 1.571), "LFJ1": (0.0, 1.571),
-    "THJ4": (-1.047, 1.047), "THJ3": (0.0, 1.222), "THJ2": (-0.209, 0.209), "THJ1": (-0.524, 0.524),
-    "THJ0": (-1.571, 0.0),
-}  # fmt: skip
-JOINT_RANGES = np.array([_RANGES[n] for n in SIM_JOINTS])  # (20, 2) radians, [lower, upper]
+
+@functools.cache
+def _joint_ranges() -> np.ndarray:
+    """(20, 2) [lower, upper] in radians, read from the installed hand model's actuators."""
+    from dexteach.sim.assets import load_hand_spec
+
+    m = load_hand_spec().compile()
+    return np.array([m.actuator(f"{SOURCE_PREFIX}A_{n}").ctrlrange for n in SIM_JOINTS], dtype=float)
+
+
+def __getattr__(name: str) -> np.ndarray:
+    # JOINT_RANGES is read lazily so that importing dexteach.demos does not load MuJoCo
+    if name == "JOINT_RANGES":
+        return _joint_ranges()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 BASE_DIMS = 6
 HAND_ACTION_DIM = BASE_DIMS + len(SIM_JOINTS)  # 26
@@ -42,13 +44,13 @@ ACTION_DIM = 2 * HAND_ACTION_DIM  # 52
 
 def targets_to_unit(targets: np.ndarray) -> np.ndarray:
     """Joint targets in radians (..., 20) -> action values in [-1, 1] (linear map of each range, clipped)."""
-    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+    lo, hi = _joint_ranges()[:, 0], _joint_ranges()[:, 1]
     return np.clip(2.0 * (np.asarray(targets, float) - lo) / (hi - lo) - 1.0, -1.0, 1.0)
 
 
 def unit_to_targets(u: np.ndarray) -> np.ndarray:
     """Inverse of `targets_to_unit`: [-1, 1] (..., 20) -> radians."""
-    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+    lo, hi = _joint_ranges()[:, 0], _joint_ranges()[:, 1]
     return lo + (np.clip(np.asarray(u, float), -1.0, 1.0) + 1.0) * 0.5 * (hi - lo)
 
 
