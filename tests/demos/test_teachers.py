@@ -8,8 +8,8 @@ from dexteach.demos.record import Recorder
 from dexteach.demos.teachers import TEACHERS, make_teacher, synth_episode
 
 torch.set_num_threads(1)
-# (task, k): a demonstrator whose strategy reaches the reach subtask for this seed
-CASES = [("grasp_and_place", 0), ("open_scissors", 1), ("close_door", 1), ("swing_cup", 0)]
+# (task, k): demo k of `dexteach demos synth --seed 0` (teacher k, seed k), one per task, spread over strategies
+CASES = [("grasp_and_place", 5), ("open_scissors", 0), ("close_door", 2), ("swing_cup", 0)]
 
 
 @pytest.mark.parametrize("task_name,k", CASES)

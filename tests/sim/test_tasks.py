@@ -224,3 +224,15 @@ def test_stepping_under_inference_mode_then_resetting_outside():
             env.step(torch.zeros(2, 52))
     obs = env.reset()  # must not raise on inference tensors
     assert obs.shape == (2, 417)
+
+
+def test_quantities_are_current_after_a_repeat_reset():
+    env = dexteach.make_vec("open_scissors", 1)
+    env.reset()
+    start = env.quantities().fingertips.clone()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        env.step(_rand(1, gen))
+    assert not torch.allclose(env.quantities().fingertips, start)
+    env.reset()
+    assert torch.allclose(env.quantities().fingertips, start)

@@ -242,9 +242,6 @@ class Recorder:
     def begin(self) -> np.ndarray:
         """Reset the sim and the per-episode state; returns obs0."""
         obs = self.task.reset()[0].numpy()
-        # a repeat reset writes cached state rows without an engine call, so the sensors (what `SceneView`, the
-        # calibration and the PD read) would still show the previous episode's last step: recompute them
-        self.task.backend.set_state(self.task.backend.get_state())
         self.pd.reset()
         self.cal = Calibration(rot=self.calibration_rot.copy())
         self.targets = np.zeros((2, len(SIM_JOINTS)))  # joint targets held until a hand is first seen

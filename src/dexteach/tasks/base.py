@@ -261,17 +261,15 @@ class BimanualTask(ABC):
         all_ids = torch.arange(self.num_envs, device=self.device)
         self.global_step = 0
         self._redraw_noise(all_ids)
-        if self._home_rows is None:  # first reset: a real keyframe reset, then remember its state and obs
-            self.backend.reset_to_key(all_ids, self._home_key)
+        # a full reset is rare: let the engine do it, so that every field (sensors included) is current
+        self.backend.reset_to_key(all_ids, self._home_key)
+        self.episode_step.zero_()
+        self.last_actions.zero_()
+        src = self._source()
+        self._obs = self._observe(src, self._quantities(src))
+        if self._home_rows is None:  # remember the start state and observation for the cheap auto-resets
             self._home_rows = {k: v[0].copy() for k, v in self.backend.get_state().items()}
-            self.episode_step.zero_()
-            self.last_actions.zero_()
-            src = self._source()
-            self._obs = self._observe(src, self._quantities(src))
             self._home_obs = self._observe_clean(src[:1], self._quantities(src[:1]), all_ids[:1])[0]
-        else:
-            self._reset_envs(all_ids)
-            self._obs = self._reset_obs(all_ids)
         return self._obs.clone()
 
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
@@ -384,7 +382,11 @@ class BimanualTask(ABC):
         return self._obs.clone()
 
     def quantities(self) -> Quantities:
-        """The named quantities of the current state (valid after `reset`, `step` or `set_state`)."""
+        """The named quantities of the current state (valid after `reset`, `step` or `set_state`).
+
+        For envs auto-reset inside the last `step` they still describe the state the episode ended in (like
+        ``info["final_obs"]``); their fields become current with the next step.
+        """
         with single_thread():
             return self._quantities(self._source())
 

@@ -5,7 +5,7 @@ fingers on the bar while it swings towards the centre. Strategies (k mod 3):
 
 0. lightly bent fingers on the bar, both hands together;
 1. fingers curled around the bar, the right hand first, the left one catching up;
-2. lightly bent hand that turns (yaw) with the leaf, pushing high on the bar, the left hand first.
+2. lightly bent hand that turns (yaw) with the leaf, pushing a little high on the bar, the left hand first.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class CloseDoorTeacher(Teacher):
     def phases(self, view) -> list[Phase]:
         s = self.strategy
         fl = CURL if s == 1 else LIGHT
-        dz = 0.06 if s == 2 else float(self.rng.uniform(-0.03, 0.03))
+        dz = 0.03 if s == 2 else float(self.rng.uniform(-0.03, 0.03))
         follow_yaw = s == 2
 
         def normal(h: int) -> tuple[np.ndarray, float]:

@@ -45,6 +45,7 @@ class GraspAndPlaceTeacher(Teacher):
             return o - d * side_off + d * depth + [0, 0, 0.005]
 
         s = self.strategy
+        lead = 0.06 + float(self.rng.uniform(0.0, 0.02))  # how far ahead of the object the pushing hand aims
         ph: list[Phase] = []
         if s == 0:
             ph += [Phase("right over bucket", self.dur(1.0), lambda v: Goal(
@@ -59,7 +60,7 @@ class GraspAndPlaceTeacher(Teacher):
                 np.stack([DIP, RAKE])))]
             ph += self.glitch(hand=1)
             ph += [Phase("rake cube over", self.dur(3.0), lambda v: Goal(
-                np.stack([hold_bucket()[0], push(cube, bucket, 0.04, 0.03)]), ("tips", "tips"),
+                np.stack([hold_bucket()[0], push(cube, bucket, 0.04, lead)]), ("tips", "tips"),
                 np.stack([DIP, RAKE])))]
         elif s == 1:
             ph += [Phase("left over cube, right beside bucket", self.dur(1.0), lambda v: Goal(
@@ -70,7 +71,7 @@ class GraspAndPlaceTeacher(Teacher):
             ph += self.glitch(hand=0)
             ph += self.hesitate()
             ph += [Phase("shove bucket over", self.dur(3.2), lambda v: Goal(
-                np.stack([push(bucket, cube, 0.06, 0.03), hold_cube()[0]]), ("tips", "tips"),
+                np.stack([push(bucket, cube, 0.06, lead), hold_cube()[0]]), ("tips", "tips"),
                 np.stack([RAKE, CUP])))]
         else:
             ph += [Phase("high approach", self.dur(1.2), lambda v: Goal(
@@ -84,7 +85,7 @@ class GraspAndPlaceTeacher(Teacher):
                 np.stack([RAKE, RAKE])))]
             ph += self.glitch()
             ph += [Phase("both push to the middle", self.dur(2.6), lambda v: Goal(
-                np.stack([push(bucket, cube, 0.06, 0.02), push(cube, bucket, 0.04, 0.02)]), ("tips", "tips"),
+                np.stack([push(bucket, cube, 0.06, lead), push(cube, bucket, 0.04, lead)]), ("tips", "tips"),
                 np.stack([RAKE, RAKE])))]
         ph += [Phase("settle", self.dur(0.6), None)]
         return ph
