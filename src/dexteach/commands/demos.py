@@ -57,8 +57,9 @@ class RecordCmd:
     def run(self) -> int:
         """Record and save."""
         from dexteach.demos import save_demos
-        from dexteach.demos.record import SessionConfig, make_dataset, record_session, session_metadata
+        from dexteach.demos.record import make_dataset
         from dexteach.demos.retarget import make_retargeter
+        from dexteach.demos.session import SessionConfig, record_session, session_metadata
         from dexteach.demos.sources import Sampler, make_source
         from dexteach.tasks import make_vec
 
