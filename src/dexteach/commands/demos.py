@@ -33,7 +33,11 @@ def _default_out(task: str, kind: str) -> Path:
 
 @dataclass
 class RecordCmd:
-    """Record demonstrations from a hand-tracking source (keys on a TTY; see `dexteach.demos.record`)."""
+    """Record demonstrations from a hand-tracking source.
+
+    Keys on a terminal: s start, e stop, d discard, n next subtask, q quit; a y/n success prompt follows each
+    episode.
+    """
 
     task: str
     """Task name (see `dexteach tasks`)."""
