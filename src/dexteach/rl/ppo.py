@@ -63,8 +63,13 @@ class PPO:
         self.storage = RolloutStorage(cfg.num_steps, num_envs, policy.obs_dim, policy.action_dim, self.device)
 
     # --- rollout ---------------------------------------------------------------------------------------
+    @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
-        """Sample actions for `obs` (N, obs_dim) and record obs, action, log-prob, value, mean, std."""
+        """Sample actions for `obs` (N, obs_dim) and record obs, action, log-prob, value, mean, std.
+
+        Runs without autograd (the stored rollout must not move with the policy), inside or outside
+        ``torch.inference_mode``.
+        """
         action, log_prob, value, mean = self.policy.act(obs)
         self.storage.add(
             obs=obs,
@@ -90,6 +95,7 @@ class PPO:
             s.add(final_obs=final_obs)
         s.advance()
 
+    @torch.no_grad()
     def compute_returns(self, last_obs: torch.Tensor) -> None:
         """Fold timeout bootstraps into the rewards (default mode) and run GAE; one host sync per call."""
         s = self.storage
