@@ -33,6 +33,24 @@ def make_env(task: str, num_envs: int, seed: int = 0, device: str = "cpu", **kwa
     return make_vec(task, num_envs, seed=seed, device=device, **kwargs)
 
 
+def apply_overrides(cfg: Any, pairs: list[str]) -> None:
+    """Set dotted config fields from ``KEY=VALUE`` strings (values parsed as JSON, else kept as strings)."""
+    import dataclasses
+
+    from dexteach.commands.sim import _parse_config
+
+    for key, value in _parse_config(pairs).items():
+        obj, *path = [cfg, *key.split(".")]
+        for name in path[:-1]:
+            if not dataclasses.is_dataclass(getattr(obj, name, None)):
+                raise DexteachError(f"unknown config section {name!r} in {key!r}")
+            obj = getattr(obj, name)
+        names = {f.name for f in dataclasses.fields(obj)}
+        if path[-1] not in names:
+            raise DexteachError(f"unknown config key {key!r}; valid keys here: {', '.join(sorted(names))}")
+        setattr(obj, path[-1], tuple(value) if isinstance(value, list) else value)
+
+
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
     from dexteach.rl.config import TrainConfig, from_dict
 
@@ -79,6 +97,9 @@ class TrainCmd:
     """Physics backend of a simulator task: the MuJoCo C engine (CPU) or MuJoCo Warp (--device cuda|cpu)."""
     env: list[str] = field(default_factory=list)
     """Task config overrides as KEY=VALUE, e.g. reward=bidexhands obs_layout=thesis variant=outward."""
+    cfg: list[str] = field(default_factory=list)
+    """Training config overrides as dotted KEY=VALUE (JSON values), e.g. bc.epochs=5 bc.replay_epochs=2
+    stuck.window=50 curriculum.weight=[0.6] episode_window=64 ppo.mode=reference (see docs/learning.md)."""
 
     def _config(self) -> tuple[Any, dict[str, Any], Path]:
         from dexteach.rl.config import PRESETS
@@ -103,6 +124,7 @@ class TrainCmd:
             cfg.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default",
                               "backend": self.backend, **_parse_config(self.env)}
         cfg.log.progress, cfg.log.tensorboard = self.progress, self.tensorboard
+        apply_overrides(cfg, self.cfg)
         run = {
             "task": self.task,
             "demos": None if self.demos is None else str(self.demos.resolve()),
