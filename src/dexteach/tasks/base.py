@@ -58,7 +58,7 @@ class BimanualTask(ABC):
     orientation_scale: ClassVar[float] = 0.1
     object_body: ClassVar[str]
     handle_sites: ClassVar[tuple[str, str]]
-    reach_threshold: ClassVar[float] = 0.3  # eq. 20 distance (sum over 5 tips) under which a hand has reached
+    reach_threshold: ClassVar[float] = 0.5  # eq. 20 distance (sum over 5 tips, i.e. 10 cm mean) for "reached"
     reward_range: tuple[float, float] = (0.0, 1.0)
     camera: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
         (-0.75, -0.55, 1.25), (0.2, 0.0, 0.62))  # overview camera: position, target

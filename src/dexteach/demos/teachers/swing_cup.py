@@ -1,11 +1,13 @@
 """Swing the Cup teacher: turn the mug 90 degrees about +z with the two handles.
 
-Turning +z moves the right (+y) handle towards -x and the left (-y) handle towards +x. The fingers point
-towards -x, so the right hand pushes its handle's outer post with the fingertips, while the left hand reaches
-past its post, curls its fingers behind it and pulls. Both follow the handles' arc (closed loop on the
-handle positions). Strategies (k mod 3): 0. the left hand starts pulling, the right joins soon; 1. the left hand
-pulls longer alone, the right joins later and pushes low; 2. the right hand pushes first with a wide
-approach, the left catches up.
+Turning +z moves the right (+y) handle towards -x and the left (-y) handle towards +x: the right hand's
+fingertips push the +x face of its handle, the left hand reaches past its outer post, curls its fingers behind
+it and pulls, so the two forces make a couple (no net shove). Both act low on the handles, at heights fixed at
+the start (a person does not chase a tilting cup upwards), and turn *together* like a rigid grip: both targets
+rotate about the cup's start axis by the same arc angle and the hands yaw with it, step by step, up to
+~90-100 degrees, then hold. Strategies (k mod 3): 0. both hands engage together, even strokes; 1. the left
+hand hooks first and leads, the right lags a few degrees behind; 2. the right hand gets there first, and
+re-grasps half way (lets go, watches the handle, puts its fingers back behind it) while the left holds.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers
 PUSH = fingers(0.3, thumb=0.3)
 REACH = fingers(0.2, thumb=0.2)
 HOOK = fingers(1.4, thumb=0.6)
-POST = 0.09  # handle post radius from the cup axis
 
 
 class SwingCupTeacher(Teacher):
@@ -34,38 +35,44 @@ class SwingCupTeacher(Teacher):
         return quat_mul(rotvec_to_quat(distal * s * np.pi / 2), NEUTRAL_PALM_QUAT)
 
     def phases(self, view) -> list[Phase]:
-        s = self.strategy
-        cup = lambda: view.sensor("cup_pos")  # noqa: E731
-        dz = {0: 0.0, 1: -0.012, 2: 0.01}[s] + float(self.rng.uniform(-0.005, 0.005))
+        s, rad = self.strategy, np.radians
+        c0 = view.sensor("cup_pos")  # the turn axis and the heights are read once, at the start
+        a0 = [float(np.arctan2(*(view.handle(h) - c0)[1::-1])) for h in (0, 1)]
+        z_r, z_l = c0[2] + 0.052 + self.jitter(0.003, 1)[0], c0[2] + 0.045 + self.jitter(0.003, 1)[0]
 
-        def frame(h: int):  # post position and the +z tangent there
-            c = cup()
-            r = (view.handle(h) - c) * [1, 1, 0]
-            u = r / max(np.linalg.norm(r), 1e-6)
-            t = np.array([-u[1], u[0], 0.0])
-            return c * [1, 1, 0] + u * POST + [0, 0, view.handle(h)[2] + dz], u, t
+        def arc(h: int, a: float, r: float, z: float) -> np.ndarray:  # a: degrees from the handle's start angle
+            b = a0[h] + rad(a)
+            return c0 + [r * np.cos(b), r * np.sin(b), z - c0[2]]
 
-        def right(stage: float):  # 0 = behind the post (+x side), 1 = pushing
-            p, u, t = frame(0)
-            wide = 0.03 if s == 2 else 0.0
-            return p - t * (0.045 - 0.06 * stage) + u * (0.01 + wide * (1 - stage))
+        def cup_turn(v) -> float:  # the cup's live turn about z (degrees): a person watches the handles
+            d = v.handle(0) - v.sensor("cup_pos")
+            return float(np.degrees((np.arctan2(d[1], d[0]) - a0[0] + np.pi) % (2 * np.pi) - np.pi))
 
-        def left(stage: float):  # 0 = reaching past, 1 = hooked, 2 = pulling
-            p, u, t = frame(1)
-            if stage < 1:
-                return p + u * 0.03 - t * 0.04
-            return p - t * (0.02 - 0.05 * (stage - 1)) - u * 0.005
+        # per hand: (arc offset deg, radius, height, fingers) for each stage
+        right = {"stage": (-40, 0.11, z_r + 0.02, REACH), "push": (-14, 0.085, z_r, PUSH),
+                 "off": (-30, 0.12, z_r + 0.03, REACH)}
+        left = {"past": (-24, 0.17, z_l + 0.045, REACH), "hook": (-12, 0.085, z_l, HOOK)}
 
-        def goal(rs, ls, fr=PUSH, fl=REACH):
-            return Goal(np.stack([right(rs), left(ls)]), ("tips", "tips"), np.stack([fr, fl]))
+        def goal(rs: str, ls: str, pr: float = 0.0, pl: float = 0.0):  # pr, pl: the hands' arc angles (deg)
+            (ar, r_r, zr, fr), (al, r_l, zl, fl) = right[rs], left[ls]
+            return Goal(np.stack([arc(0, ar + pr, r_r, zr), arc(1, al + pl, r_l, zl)]), ("mf", "tips"),
+                        np.stack([fr, fl]), rad(np.array([pr, pl])))
 
-        ph = [Phase("reach the handles", self.dur(1.0), lambda v: goal(0.0, 0.0))]
-        ph += self.hesitate()
-        ph += [Phase("hook the left post", self.dur(0.6), lambda v: goal(0.0, 1.0, fl=HOOK))]
-        ph += [Phase("left pulls first", self.dur(0.8 if s == 1 else 0.4), lambda v: goal(0.0, 1.5, fl=HOOK))]
-        if s == 2:
-            ph += [Phase("right pushes first", self.dur(0.8), lambda v: goal(0.6, 1.0, fl=HOOK))]
-        ph += self.glitch()
-        ph += [Phase("turn", self.dur(3.0), lambda v: goal(1.0, 2.0, fl=HOOK))]
+        lag = 6.0 + float(self.rng.uniform(0, 4)) if s == 1 else float(self.rng.uniform(-2, 2))
+        end = float(self.rng.uniform(92, 102))
+        ph = [Phase("approach, left reaches past its post", self.dur(0.8), lambda v: goal("stage", "past"))]
+        ph += self.hesitate(0.4)
+        ph += [Phase("hook left, fingers behind right", self.dur(0.5), lambda v: goal("push", "hook"))]
+        strokes = [end * (i + 1) / 5 for i in range(5)]
+        for i, a in enumerate(strokes):
+            if s == 2 and i == 2:  # re-grasp: the right hand lets go, then comes back behind the handle
+                prev = strokes[i - 1]
+                ph += [Phase("right lets go", self.dur(0.3), lambda v, p=prev: goal("off", "hook", p, p))]
+                ph += [Phase("right back behind the handle", self.dur(0.35),
+                             lambda v, p=prev: goal("push", "hook", min(p, cup_turn(v) + 2), p))]
+            if i == 1:
+                ph += self.glitch(p=0.5)
+            ph += [Phase(f"turn to {a:.0f}", self.dur(0.42),
+                         lambda v, a=a: goal("push", "hook", a - max(lag, 0), a + min(lag, 0)))]
         ph += [Phase("hold", self.dur(0.4), None)]
         return ph
