@@ -1,7 +1,8 @@
 """Simulator throughput: env-steps/s of `make_vec` stepping against the raw `mujoco.batch` ceiling.
 
-Both run in the same process on the same compiled model, in alternating rounds (env, raw, env, raw, ...) so
-that a noisy neighbour hits both alike; the reported ratio is the median of the per-round ratios. The env
+Both run in the same process on the same compiled model, interleaved step by step (env step, raw step, env
+step, ...) so that a noisy neighbour hits both alike; the reported ratio is the median of the per-round ratios
+of summed times. The env
 replays a fixed random-action sequence from a fixed state; the raw ceiling steps a second ``mujoco.batch``
 with the same substeps from exactly the states and controls the env's engine saw (written untimed before each
 call; only ``Batch.step`` is timed, with the same persistent batch and end-of-step stage as the backend). So
@@ -62,18 +63,18 @@ def bench_sim(task: str, num_envs: int, steps: int = 60, rounds: int = 5, seed: 
     with torch.inference_mode():
         for _ in range(rounds):
             env.set_state(start)
-            t0 = time.perf_counter()
-            for a in acts:
+            te_round = tr_round = 0.0
+            for a, state in zip(acts, inputs, strict=True):  # interleaved step by step: both see the same load
+                t0 = time.perf_counter()
                 env.step(a)
-            t_env.append(time.perf_counter() - t0)
-            total = 0.0
-            for state in inputs:
+                te_round += time.perf_counter() - t0
                 for f, v in views.items():
                     v[...] = state[f]
                 t0 = time.perf_counter()
                 raw.step(None, env.substeps, int(mujoco.mjtStage.mjSTAGE_VEL))
-                total += time.perf_counter() - t0
-            t_raw.append(total)
+                tr_round += time.perf_counter() - t0
+            t_env.append(te_round)
+            t_raw.append(tr_round)
     te, tr = np.asarray(t_env), np.asarray(t_raw)
     n = steps * num_envs
     return SimBenchResult(task, num_envs, steps, rounds, float(n / np.median(te)), float(n / np.median(tr)),

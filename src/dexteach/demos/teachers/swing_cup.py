@@ -38,7 +38,7 @@ class SwingCupTeacher(Teacher):
         s, rad = self.strategy, np.radians
         c0 = view.sensor("cup_pos")  # the turn axis and the heights are read once, at the start
         a0 = [float(np.arctan2(*(view.handle(h) - c0)[1::-1])) for h in (0, 1)]
-        z_r, z_l = c0[2] + 0.052 + self.jitter(0.003, 1)[0], c0[2] + 0.045 + self.jitter(0.003, 1)[0]
+        z_r, z_l = c0[2] + 0.052 + self.jitter(0.003, 1)[0], c0[2] + 0.062 + self.jitter(0.003, 1)[0]
 
         def arc(h: int, a: float, r: float, z: float) -> np.ndarray:  # a: degrees from the handle's start angle
             b = a0[h] + rad(a)
@@ -49,9 +49,10 @@ class SwingCupTeacher(Teacher):
             return float(np.degrees((np.arctan2(d[1], d[0]) - a0[0] + np.pi) % (2 * np.pi) - np.pi))
 
         # per hand: (arc offset deg, radius, height, fingers) for each stage
-        right = {"stage": (-40, 0.11, z_r + 0.02, REACH), "push": (-14, 0.085, z_r, PUSH),
+        right = {"stage": (-40, 0.11, z_r + 0.02, REACH), "push": (-14, 0.08, z_r, PUSH),
                  "off": (-30, 0.12, z_r + 0.03, REACH)}
-        left = {"past": (-24, 0.17, z_l + 0.045, REACH), "hook": (-12, 0.085, z_l, HOOK)}
+        left = {"out": (5, 0.18, z_l + 0.05, REACH), "past": (-30, 0.19, z_l + 0.05, REACH),
+                "curl": (-30, 0.15, z_l, HOOK), "hook": (-35, 0.06, z_l, HOOK)}
 
         def goal(rs: str, ls: str, pr: float = 0.0, pl: float = 0.0):  # pr, pl: the hands' arc angles (deg)
             (ar, r_r, zr, fr), (al, r_l, zl, fl) = right[rs], left[ls]
@@ -60,9 +61,11 @@ class SwingCupTeacher(Teacher):
 
         lag = 6.0 + float(self.rng.uniform(0, 4)) if s == 1 else float(self.rng.uniform(-2, 2))
         end = float(self.rng.uniform(92, 102))
-        ph = [Phase("approach, left reaches past its post", self.dur(0.8), lambda v: goal("stage", "past"))]
+        ph = [Phase("approach, left out", self.dur(0.4), lambda v: goal("stage", "out"))]
+        ph += [Phase("left reaches past its post", self.dur(0.4), lambda v: goal("push", "past"))]
         ph += self.hesitate(0.4)
-        ph += [Phase("hook left, fingers behind right", self.dur(0.5), lambda v: goal("push", "hook"))]
+        ph += [Phase("curl the left fingers", self.dur(0.3), lambda v: goal("push", "curl"))]
+        ph += [Phase("hook the left post", self.dur(0.5), lambda v: goal("push", "hook"))]
         strokes = [end * (i + 1) / 5 for i in range(5)]
         for i, a in enumerate(strokes):
             if s == 2 and i == 2:  # re-grasp: the right hand lets go, then comes back behind the handle
