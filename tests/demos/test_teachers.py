@@ -9,7 +9,7 @@ from dexteach.demos.teachers import TEACHERS, make_teacher, synth_episode
 
 torch.set_num_threads(1)
 # (task, k): demo k of `dexteach demos synth --seed 0` (teacher k, seed k), one per task, spread over strategies
-CASES = [("grasp_and_place", 5), ("open_scissors", 0), ("close_door", 2), ("swing_cup", 0)]
+CASES = [("grasp_and_place", 5), ("open_scissors", 0), ("close_door", 2), ("swing_cup", 2)]
 
 
 @pytest.mark.parametrize("task_name,k", CASES)
@@ -24,6 +24,16 @@ def test_teacher_demo_reward_rises(task_name, k):
     assert ep.subtask.any() and ep.subtask[0] == 0  # the reach predicate held at some point
     assert np.all(np.diff(ep.subtask) >= 0)  # labels only move forward
     assert ep.teacher == teacher.name and ep.hand_valid.any()
+
+
+def test_swing_cup_teacher_turns_without_tipping():
+    from dexteach.tasks import make_vec
+
+    task = make_vec("swing_cup", 1, nthread=1)
+    ep = synth_episode(Recorder(task, "thesis"), make_teacher("swing_cup", 1, seed=1), seed=1)  # the lagging hand
+    assert ep.succeeded and not ep.terminations.any()  # within 45 deg of the goal; the cup never fell
+    q = task.quantities().obj_quat[0]
+    assert float(q[1:3].norm()) < np.sin(np.radians(10))  # still upright at the end (tilt < 20 deg)
 
 
 def test_teachers_registered_and_distinct():

@@ -1,13 +1,14 @@
 """Swing the Cup teacher: turn the mug 90 degrees about +z with the two handles.
 
 Turning +z moves the right (+y) handle towards -x and the left (-y) handle towards +x: the right hand's
-fingertips push the +x face of its handle, the left hand reaches past its outer post, curls its fingers behind
-it and pulls, so the two forces make a couple (no net shove). Both act low on the handles, at heights fixed at
-the start (a person does not chase a tilting cup upwards), and turn *together* like a rigid grip: both targets
-rotate about the cup's start axis by the same arc angle and the hands yaw with it, step by step, up to
-~90-100 degrees, then hold. Strategies (k mod 3): 0. both hands engage together, even strokes; 1. the left
-hand hooks first and leads, the right lags a few degrees behind; 2. the right hand gets there first, and
-re-grasps half way (lets go, watches the handle, puts its fingers back behind it) while the left holds.
+fingertips push the +x side of its handle, the left hand reaches past its outer post (wide, so the thumb
+clears it), curls its fingers there and closes in behind the post, so the two forces make a couple (no net
+shove). Both act low, at heights fixed at the start (a person does not chase a tilting cup upwards), and turn
+*together* like one grip: both targets rotate about the cup's start axis by the same arc angle and the hands
+yaw with it, in strokes up to ~90-100 degrees. A person watches the handles: the aim runs ahead of the arc by
+what the cup lags (the PD is slow), and eases off as the cup reaches the goal. Strategies (k mod 3):
+0. both hands in step; 1. the left hand lags the turn by a few degrees; 2. the right hand re-grasps half way
+(lets go, then puts its fingers back behind the handle where it sees it) while the left holds.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ class SwingCupTeacher(Teacher):
             return float(np.degrees((np.arctan2(d[1], d[0]) - a0[0] + np.pi) % (2 * np.pi) - np.pi))
 
         # per hand: (arc offset deg, radius, height, fingers) for each stage
-        right = {"stage": (-40, 0.11, z_r + 0.02, REACH), "push": (-14, 0.08, z_r, PUSH),
+        right = {"stage": (-40, 0.11, z_r + 0.02, REACH), "push": (-8, 0.075, z_r, PUSH),
                  "off": (-30, 0.12, z_r + 0.03, REACH)}
         left = {"out": (5, 0.18, z_l + 0.05, REACH), "past": (-30, 0.19, z_l + 0.05, REACH),
                 "curl": (-30, 0.15, z_l, HOOK), "hook": (-35, 0.06, z_l, HOOK)}
@@ -59,7 +60,13 @@ class SwingCupTeacher(Teacher):
             return Goal(np.stack([arc(0, ar + pr, r_r, zr), arc(1, al + pl, r_l, zl)]), ("mf", "tips"),
                         np.stack([fr, fl]), rad(np.array([pr, pl])))
 
-        lag = 6.0 + float(self.rng.uniform(0, 4)) if s == 1 else float(self.rng.uniform(-2, 2))
+        def turn(a: float, lag: float = 0.0):  # both hands at arc angle a (deg); ahead of it by what the cup lags
+            def g(v):
+                p = a + min(30.0, 0.8 * max(0.0, a - cup_turn(v)))
+                return goal("push", "hook", p - max(lag, 0), p + min(lag, 0))
+            return g
+
+        lag = -4.0 - float(self.rng.uniform(0, 3)) if s == 1 else float(self.rng.uniform(-2, 2))
         end = float(self.rng.uniform(92, 102))
         ph = [Phase("approach, left out", self.dur(0.4), lambda v: goal("stage", "out"))]
         ph += [Phase("left reaches past its post", self.dur(0.4), lambda v: goal("push", "past"))]
@@ -75,7 +82,6 @@ class SwingCupTeacher(Teacher):
                              lambda v, p=prev: goal("push", "hook", min(p, cup_turn(v) + 2), p))]
             if i == 1:
                 ph += self.glitch(p=0.5)
-            ph += [Phase(f"turn to {a:.0f}", self.dur(0.42),
-                         lambda v, a=a: goal("push", "hook", a - max(lag, 0), a + min(lag, 0)))]
-        ph += [Phase("hold", self.dur(0.4), None)]
+            ph += [Phase(f"turn to {a:.0f}", self.dur(0.42), turn(a, lag))]
+        ph += [Phase("ease off at the goal and hold", self.dur(0.6), turn(end))]
         return ph
