@@ -15,14 +15,19 @@ import torch
 
 
 @contextlib.contextmanager
-def single_thread() -> Iterator[None]:
-    """Run the enclosed torch ops on one intra-op thread."""
+def num_threads(n: int) -> Iterator[None]:
+    """Run the enclosed torch ops on ``n`` intra-op threads, then restore the caller's setting."""
     old = torch.get_num_threads()
-    if old == 1:
+    if old == n:
         yield
         return
-    torch.set_num_threads(1)
+    torch.set_num_threads(n)
     try:
         yield
     finally:
         torch.set_num_threads(old)
+
+
+def single_thread() -> contextlib.AbstractContextManager[None]:
+    """Run the enclosed torch ops on one intra-op thread."""
+    return num_threads(1)

@@ -171,6 +171,11 @@ class TrainConfig:
     """Torch device of the env and the learner."""
     torch_threads: int = 2
     """Intra-op torch threads (never more than free cores)."""
+    rollout_threads: int = 0
+    """Torch threads for policy inference during the rollout; 0 = auto: 1 for actors under 1 M parameters
+    (two OpenMP threads spinning between small matmuls slow the physics threads that follow: the small preset's
+    rollout took 0.08 s instead of 0.11-0.13 s with 1), else ``torch_threads`` (the thesis nets' inference is
+    1.25x slower on one thread)."""
     episode_window: int = 100
     """N: number of recent episode returns in R_e whose mean is r_bar (eq 18)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)

@@ -35,6 +35,7 @@ from dexteach.rl.control import CommandInbox
 from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
 from dexteach.rl.ppo import PPO
 from dexteach.rl.schedule import default_plugins
+from dexteach.threads import num_threads
 
 
 class Trainer:
@@ -58,6 +59,8 @@ class Trainer:
         self.demos, self.replay_demos, self.demos_version = demos, replay_demos, 0
         self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
+        actor_params = sum(p.numel() for n, p in self.policy.named_parameters() if not n.startswith("critic"))
+        self._rollout_threads = cfg.rollout_threads or (1 if actor_params < 1_000_000 else max(1, cfg.torch_threads))
         self.bc = BehaviourCloning(self.policy, cfg.bc, self.ppo.optimizer)
         n_sub = max(1, len(env.subtasks))
         self.plugins = default_plugins(cfg.method, cfg.curriculum, cfg.stuck, n_sub) if plugins is None else plugins
@@ -192,7 +195,8 @@ class Trainer:
         obs = self._obs
         with torch.inference_mode():
             for t in range(T):
-                actions = ppo.act(obs)
+                with num_threads(self._rollout_threads):
+                    actions = ppo.act(obs)
                 obs, rew, term, trunc, info = env.step(actions.clamp(-1.0, 1.0))
                 ppo.process_env_step(rew, term, trunc, info["final_obs"])
                 done = term | trunc
