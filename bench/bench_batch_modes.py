@@ -21,14 +21,37 @@ MODES = {"plain": (False, 0), "persistent": (True, 0), "persistent+VEL": (True, 
          "plain+VEL": (False, int(mujoco.mjtStage.mjSTAGE_VEL))}
 
 
+def env_ab(task: str, num_envs: int, steps: int, rounds: int) -> None:
+    """`make_vec` stepping with ``current_sensors`` True (persistent + VEL, the default) and False (plain)."""
+    envs = {mode: make_vec(task, num_envs, seed=0, current_sensors=mode == "persistent+VEL")
+            for mode in ("persistent+VEL", "plain")}
+    g = torch.Generator().manual_seed(0)
+    acts = [torch.rand(num_envs, 52, generator=g) * 2 - 1 for _ in range(steps)]
+    total = dict.fromkeys(envs, 0.0)
+    for _ in range(rounds):
+        for mode, env in envs.items():
+            env.reset()
+            for a in acts:
+                t0 = time.perf_counter()
+                env.step(a)
+                total[mode] += time.perf_counter() - t0
+    for mode, t in total.items():
+        print(json.dumps({"env_mode": mode, "task": task, "num_envs": num_envs,
+                          "env_steps_per_s": rounds * steps * num_envs / t}))
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--task", default="grasp_and_place")
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--env-ab", action="store_true", help="compare the two modes inside make_vec instead")
     a = p.parse_args()
     torch.set_num_threads(1)
+    if a.env_ab:
+        env_ab(a.task, a.num_envs, a.steps, a.rounds)
+        return
     env = make_vec(a.task, a.num_envs)
     env.reset()
     g = torch.Generator().manual_seed(0)

@@ -236,3 +236,18 @@ def test_quantities_are_current_after_a_repeat_reset():
     assert not torch.allclose(env.quantities().fingertips, start)
     env.reset()
     assert torch.allclose(env.quantities().fingertips, start)
+
+
+@pytest.mark.parametrize("current", [True, False])
+def test_current_sensors_describe_the_state_the_step_ended_in(current):
+    env = dexteach.make_vec("open_scissors", 1, current_sensors=current)
+    env.reset()
+    a = torch.zeros(1, 52)
+    a[0, 2] = -1.0  # push the right hand down: it moves several mm per substep
+    for _ in range(3):
+        env.step(a)
+    tip = env.quantities().fingertips[0, 0, 0].numpy()
+    d = env.render_data(0)  # mj_forward at the current state
+    now = d.site_xpos[env.model.site("rh/robot0:fingertip_ff").id]
+    err = float(np.abs(tip - now).max())
+    assert (err < 1e-9) if current else (err > 1e-4)

@@ -83,12 +83,15 @@ def default_threads() -> int:
 class CBackend:
     """MuJoCo's C engine over ``mujoco.batch.Batch`` (float64, CPU)."""
 
-    def __init__(self, model: mujoco.MjModel, num_envs: int, *, nthread: int | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, num_envs: int, *, nthread: int | None = None,
+                 current_sensors: bool = True) -> None:
         self.model = model
         self.num_envs = int(num_envs)
         self.device = torch.device("cpu")
         self.nthread = nthread or default_threads()
-        self._batch = mujoco.batch.Batch(model, self.num_envs, nthread=self.nthread, persistent=True)
+        # persistent + mjSTAGE_VEL: fields current after each step; plain: one substep behind, 6-16 % faster
+        self._stage = _VEL if current_sensors else 0
+        self._batch = mujoco.batch.Batch(model, self.num_envs, nthread=self.nthread, persistent=current_sensors)
         self._np = {f: self._batch.bind(f) for f in STATE_FIELDS + OUTPUT_FIELDS}
         self._views = {f: torch.from_numpy(a) for f, a in self._np.items() if a.flags.writeable}
         self._batch.reset()
@@ -107,7 +110,7 @@ class CBackend:
 
     def step(self, nstep: int) -> None:
         """Advance all envs; instabilities are reset by MuJoCo itself and show up as a rewound ``time``."""
-        self._batch.step(None, nstep, _VEL)
+        self._batch.step(None, nstep, self._stage)
 
     def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Model-default reset of ``ids``, then the given qpos/qvel, then a forward pass for those envs only."""

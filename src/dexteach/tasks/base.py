@@ -154,7 +154,8 @@ class BimanualTask(ABC):
         if backend == "c":
             if torch.device(device).type != "cpu":
                 raise DexteachError(f"the C backend runs on the CPU; got device={device!r} (use backend='warp')")
-            return CBackend(self.model, self.num_envs, nthread=self.cfg.nthread or None)
+            return CBackend(self.model, self.num_envs, nthread=self.cfg.nthread or None,
+                            current_sensors=self.cfg.current_sensors)
         from dexteach.sim.warp_backend import WarpBackend  # optional extra
 
         return WarpBackend(self.model, self.num_envs, device=device, task=self.name)  # [warp] per-task pool sizes

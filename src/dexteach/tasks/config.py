@@ -42,6 +42,10 @@ class TaskConfig:
     """Keep the forearm's convex mesh in collisions (off brings MuJoCo Warp closer to the C engine)."""
     explode_qvel: float = 1.0e3
     """An env whose |qvel| exceeds this (or turns non-finite) is counted in ``info['nan_resets']`` and reset."""
+    current_sensors: bool = True
+    """C backend: end each step with the position/velocity stage so observations and rewards describe the state
+    the step ended in (as Isaac Gym's refreshed tensors); False leaves them one substep behind, as after
+    ``mj_step``, and steps 6-16 % faster (BENCHMARKS.md)."""
     nthread: int = 0
     """Physics threads for the C backend; 0 = every CPU this process may use."""
 
