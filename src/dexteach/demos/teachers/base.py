@@ -195,3 +195,17 @@ class Teacher:
             joints = joints + self.rng.normal(0, self.noise, joints.shape)
             poses[side] = HandPose(side, joints, np.ones(NUM_JOINTS, bool), palm, timestamp=t)
         return HandFrame(t, poses.get("right"), poses.get("left"), "synthetic")
+
+
+def palms_facing_quat(side: str) -> np.ndarray:
+    """Tracking-frame palm orientation with the two palms facing each other.
+
+    A quarter turn about the fingers' axis from the palm-down neutral pose; the right palm towards the
+    teacher's left.
+    """
+    from dexteach.demos.quat import quat_mul, quat_to_matrix, rotvec_to_quat
+    from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT
+
+    distal = -quat_to_matrix(NEUTRAL_PALM_QUAT)[:, 2]
+    s = 1.0 if side == "right" else -1.0
+    return quat_mul(rotvec_to_quat(distal * s * np.pi / 2), NEUTRAL_PALM_QUAT)

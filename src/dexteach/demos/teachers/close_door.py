@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dexteach.demos.quat import rotvec_to_quat
-from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers
+from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers, palms_facing_quat
 
 CURL = fingers(0.9, thumb=0.3)
 LIGHT = fingers(0.6, thumb=0.2)
@@ -25,13 +24,8 @@ class CloseDoorTeacher(Teacher):
     task = "close_door"
 
     def palm_quat(self, side: str) -> np.ndarray:
-        """Palms facing each other (the right palm towards the teacher's left)."""
-        from dexteach.demos.quat import quat_mul, quat_to_matrix
-        from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT
-
-        distal = -quat_to_matrix(NEUTRAL_PALM_QUAT)[:, 2]
-        s = 1.0 if side == "right" else -1.0
-        return quat_mul(rotvec_to_quat(distal * s * np.pi / 2), NEUTRAL_PALM_QUAT)
+        """Palms facing each other."""
+        return palms_facing_quat(side)
 
     def phases(self, view) -> list[Phase]:
         s = self.strategy

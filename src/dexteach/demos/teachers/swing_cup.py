@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dexteach.demos.quat import quat_mul, quat_to_matrix, rotvec_to_quat
-from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT
-from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers
+from dexteach.demos.teachers.base import Goal, Phase, Teacher, fingers, palms_facing_quat
 
 PUSH = fingers(0.3, thumb=0.3)
 REACH = fingers(0.2, thumb=0.2)
@@ -31,9 +29,7 @@ class SwingCupTeacher(Teacher):
 
     def palm_quat(self, side: str) -> np.ndarray:
         """Palms facing each other."""
-        distal = -quat_to_matrix(NEUTRAL_PALM_QUAT)[:, 2]
-        s = 1.0 if side == "right" else -1.0
-        return quat_mul(rotvec_to_quat(distal * s * np.pi / 2), NEUTRAL_PALM_QUAT)
+        return palms_facing_quat(side)
 
     def phases(self, view) -> list[Phase]:
         s, rad = self.strategy, np.radians
