@@ -37,7 +37,12 @@ def _usage() -> str:
     lines = ["usage: dexteach COMMAND [--help] [ARGS]", "", "commands:"]
     for words, target in COMMANDS.items():
         mod, name = target.split(":")
-        lines.append(f"  {words:<22} {name}")
+        try:
+            doc = (getattr(importlib.import_module(mod), name).__doc__ or "").strip().splitlines()[0]
+        except Exception:  # a command whose optional dependencies are missing still gets listed
+            doc = ""
+        lines.append(f"  {words:<16} {doc}")
+    lines += ["", "`dexteach COMMAND --help` shows a command's options."]
     return "\n".join(lines)
 
 
