@@ -63,8 +63,10 @@ class QuickstartCmd:
         if not self.progress:
             train.append("--no-progress")
         stage(2, "IBC-RL training (small preset)", train)
-        stage(3, "evaluation of the trained policy, with a video",
-              ["eval", str(run_dir), "--episodes", "16", "--video", str(video)])
+        stage(3, "evaluation of the trained policy's mean action",
+              ["eval", str(run_dir), "--episodes", "16"])
+        stage(3, "evaluation sampling actions as in training, with a video",
+              ["eval", str(run_dir), "--episodes", "16", "--no-deterministic", "--video", str(video)])
         stage(4, "learning curve", ["plot", str(run_dir), "--out", str(curve)])
         events = []
         for line in (run_dir / "metrics.jsonl").read_text().splitlines():

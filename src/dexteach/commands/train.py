@@ -191,6 +191,8 @@ class EvalCmd:
     """Also record a video of env 0 to this .mp4 (needs a renderable env)."""
     device: str | None = None
     """Torch device (default: the run's)."""
+    deterministic: bool = True
+    """Act with the policy's mean; --no-deterministic samples from it, as during training."""
 
     def run(self) -> int:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
@@ -214,13 +216,17 @@ class EvalCmd:
         )
         policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
         policy.load_state_dict(load_checkpoint(self.run_dir / CHECKPOINT)["ppo"]["policy"])
+
+        def act(o: torch.Tensor) -> torch.Tensor:
+            return (policy.mean(o) if self.deterministic else policy.act(o)[0]).clamp(-1, 1)
+
         rets, lens, succ = [], [], []
         ep_ret = torch.zeros(env.num_envs, device=device)
         ep_len = torch.zeros(env.num_envs, device=device)
         obs = env.reset()
         with torch.inference_mode():
             for _ in range(100 * env.max_episode_steps):
-                obs, rew, term, trunc, info = env.step(policy.mean(obs).clamp(-1, 1))
+                obs, rew, term, trunc, info = env.step(act(obs))
                 ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
                 if bool(done.any()):
                     rets += ep_ret[done].tolist()
@@ -236,6 +242,7 @@ class EvalCmd:
             json.dumps(
                 {
                     "episodes": len(rets),
+                    "policy": "mean" if self.deterministic else "sampled",
                     "mean_return": sum(rets) / max(len(rets), 1),
                     "success_rate": sum(succ) / max(len(succ), 1),
                     "normalised_return": (per_step - lo) / (hi - lo) if hi > lo else None,
@@ -243,7 +250,7 @@ class EvalCmd:
             )
         )
         if self.video is not None:
-            _record_video(env, lambda o: policy.mean(o).clamp(-1, 1), self.video, env.max_episode_steps)
+            _record_video(env, act, self.video, env.max_episode_steps)
         return 0
 
 
