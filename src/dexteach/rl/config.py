@@ -194,10 +194,17 @@ def thesis() -> TrainConfig:
 
 
 def small() -> TrainConfig:
-    """Laptop / CI preset: [256,256,128] networks and 64 envs, otherwise the thesis values."""
+    """Laptop / CI preset: [256,256,128] networks, 64 envs and a fixed learning rate (3e-4, Table II).
+
+    With 64 envs a minibatch is 128 samples; the reference's per-minibatch adaptive-KL schedule then drops the
+    learning rate to its 1e-5 floor within the first update and never recovers (the KL of the noisy 52-d
+    updates stays above desired_kl / 2). Measured on open_scissors, ppo, 150 iterations, seeds 3/4/5: mean
+    normalised return of the last 20 iterations 0.313 / 0.298 / 0.289 adaptive vs 0.405 / 0.351 / 0.333 fixed.
+    """
     cfg = TrainConfig(num_envs=64)
     cfg.policy.actor_hidden = (256, 256, 128)
     cfg.policy.critic_hidden = (256, 256, 128)
+    cfg.ppo.schedule = "fixed"
     return cfg
 
 
