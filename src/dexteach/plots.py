@@ -1,8 +1,9 @@
 """Learning curves from run directories: normalised return (or any logged scalar) against env steps.
 
 Runs are grouped by (task, method) from their ``config.json``; each group is drawn as the mean over its seeds
-with a +-1 std band, as the thesis's figures; IBC-RL subtask switches are marked with dotted lines. The plot
-reads only ``metrics.jsonl``, so it works on finished, running or interrupted runs.
+with a +-1 std band, as the thesis's figures; IBC-RL subtask switches are marked with dotted lines and demo
+replays with ticks along the bottom. The plot reads only ``metrics.jsonl``, so it works on finished, running
+or interrupted runs.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def plot_runs(run_dirs: list[Path], out: Path, metric: str = "normalised_return"
 
     groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     switches: dict[tuple[str, str], list[float]] = defaultdict(list)
+    replays: dict[tuple[str, str], list[float]] = defaultdict(list)
     for d in run_dirs:
         cfg, rows = read_metrics(d)
         key = (cfg.get("task", "?"), cfg.get("method", "?"))
@@ -58,8 +60,11 @@ def plot_runs(run_dirs: list[Path], out: Path, metric: str = "normalised_return"
         steps_at = {r["iteration"]: r.get("env_steps") for r in rows if "env_steps" in r}
         for r in rows:
             for ev in r.get("events", []):
-                if ev.get("event") == "subtask_switch" and steps_at.get(ev["iteration"]) is not None:
-                    switches[key].append(steps_at[ev["iteration"]])
+                at = steps_at.get(ev["iteration"])
+                if at is not None and ev.get("event") == "subtask_switch":
+                    switches[key].append(at)
+                elif at is not None and ev.get("event") == "replay":
+                    replays[key].append(at)
     if not groups:
         raise DexteachError(f"no {metric!r} values in {', '.join(map(str, run_dirs))} yet")
     fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
@@ -71,6 +76,9 @@ def plot_runs(run_dirs: list[Path], out: Path, metric: str = "normalised_return"
         ax.fill_between(grid, mean - std, mean + std, alpha=0.2, color=line.get_color())
         for s in switches[(task, method)]:
             ax.axvline(s, color=line.get_color(), ls=":", lw=1)
+        if replays[(task, method)]:  # demo replays (stuck), as ticks along the bottom
+            ax.plot(replays[(task, method)], [0.0] * len(replays[(task, method)]), "|", ms=10,
+                    color=line.get_color(), transform=ax.get_xaxis_transform())
     tasks = sorted({t for t, _ in groups})
     ax.set_xlabel("env steps")
     ax.set_ylabel(metric.replace("_", " "))
