@@ -31,6 +31,8 @@ class QuickstartCmd:
     """Parallel envs."""
     seed: int = 0
     """Seed of the demos and the run."""
+    eval_episodes: int = 16
+    """Episodes per evaluation."""
     progress: bool = True
     """Show progress bars."""
 
@@ -64,9 +66,10 @@ class QuickstartCmd:
             train.append("--no-progress")
         stage(2, "IBC-RL training (small preset)", train)
         stage(3, "evaluation of the trained policy's mean action",
-              ["eval", str(run_dir), "--episodes", "16"])
+              ["eval", str(run_dir), "--episodes", str(self.eval_episodes)])
         stage(3, "evaluation sampling actions as in training, with a video",
-              ["eval", str(run_dir), "--episodes", "16", "--no-deterministic", "--video", str(video)])
+              ["eval", str(run_dir), "--episodes", str(self.eval_episodes), "--no-deterministic", "--video",
+               str(video)])
         stage(4, "learning curve", ["plot", str(run_dir), "--out", str(curve)])
         events = []
         for line in (run_dir / "metrics.jsonl").read_text().splitlines():

@@ -194,17 +194,20 @@ def thesis() -> TrainConfig:
 
 
 def small() -> TrainConfig:
-    """Laptop / CI preset: [256,256,128] networks, 64 envs and a fixed learning rate (3e-4, Table II).
+    """Laptop / CI preset: [256,256,128] networks, 64 envs and a fixed learning rate of 1e-4.
 
     With 64 envs a minibatch is 128 samples; the reference's per-minibatch adaptive-KL schedule then drops the
     learning rate to its 1e-5 floor within the first update and never recovers (the KL of the noisy 52-d
     updates stays above desired_kl / 2). Measured on open_scissors, ppo, 150 iterations, seeds 3/4/5: mean
-    normalised return of the last 20 iterations 0.313 / 0.298 / 0.289 adaptive vs 0.405 / 0.351 / 0.333 fixed.
+    normalised return of the last 20 iterations 0.313 / 0.298 / 0.289 adaptive vs 0.405 / 0.351 / 0.333 fixed
+    at 3e-4. Fixed 1e-4 vs 3e-4 (ibc-rl, 6 synthetic demos, 400 iterations, seed 0, one seed only): mean
+    normalised return over iterations 351-400 0.472 vs 0.384 (3e-4 oscillated, KL up to 0.28 per update).
     """
     cfg = TrainConfig(num_envs=64)
     cfg.policy.actor_hidden = (256, 256, 128)
     cfg.policy.critic_hidden = (256, 256, 128)
     cfg.ppo.schedule = "fixed"
+    cfg.ppo.learning_rate = 1e-4
     return cfg
 
 
