@@ -26,7 +26,7 @@ class QuickstartCmd:
     demos: int = 6
     """Number of synthetic demonstrations (the thesis used six)."""
     iterations: int = 1000
-    """IBC-RL iterations (64 envs x 8 steps each); the default takes about 6-8 minutes on 2 CPU cores."""
+    """IBC-RL iterations (64 envs x 8 steps each); the default takes about 4 minutes on 2 CPU cores."""
     num_envs: int = 64
     """Parallel envs."""
     seed: int = 0
