@@ -100,7 +100,8 @@ def palm_rot(palm_quat: np.ndarray, neutral: np.ndarray = NEUTRAL_PALM_QUAT) -> 
 class _Base:
     name = "base"
 
-    def __init__(self, palm_offset=(0.0, 0.0, 0.0)):
+    def __init__(self, neutral_palm_quat=NEUTRAL_PALM_QUAT, palm_offset=(0.0, 0.0, 0.0)):
+        self.neutral = np.asarray(neutral_palm_quat, float)  # palm orientation that reads as zero wrist angles
         self.palm_offset = np.asarray(palm_offset, float)
 
     def __call__(self, pose: HandPose) -> tuple[np.ndarray, np.ndarray]:
@@ -129,10 +130,9 @@ class ThesisRetargeter(_Base):
     name = "thesis"
 
     def __init__(self, convention: str = "bend", neutral_palm_quat=NEUTRAL_PALM_QUAT, palm_offset=(0.0, 0.0, 0.0)):
-        super().__init__(palm_offset)
+        super().__init__(neutral_palm_quat, palm_offset)
         check_choice("thesis convention", convention, ("bend", "literal"))
         self.convention = convention
-        self.neutral = np.asarray(neutral_palm_quat, float)
         self.name = f"thesis-{convention}"
 
     def batch(self, joints: np.ndarray, palm: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
@@ -191,10 +191,9 @@ class SignedRetargeter(_Base):
     name = "signed"
 
     def __init__(self, wrist: str = "zero", neutral_palm_quat=NEUTRAL_PALM_QUAT, palm_offset=(0.0, 0.0, 0.0)):
-        super().__init__(palm_offset)
+        super().__init__(neutral_palm_quat, palm_offset)
         check_choice("wrist mode", wrist, ("zero", "thesis"))
         self.wrist = wrist
-        self.neutral = np.asarray(neutral_palm_quat, float)
 
     def batch(self, joints: np.ndarray, palm: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
         """Signed angles on (T, 26, 3) joints -> (T, 20) targets, (T, 7) palm target."""
