@@ -31,13 +31,31 @@ def quat_angle_to(q: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     return 2.0 * torch.asin(torch.clamp(torch.linalg.vector_norm(diff[..., 1:], dim=-1), max=1.0))
 
 
-def euler_xyz(q: torch.Tensor) -> torch.Tensor:
-    """Roll, pitch, yaw (extrinsic x-y-z, each wrapped into [0, 2 pi) like Isaac Gym's ``get_euler_xyz``)."""
+def _euler(q: torch.Tensor) -> torch.Tensor:
     w, x, y, z = q.unbind(-1)
     roll = torch.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = torch.asin(torch.clamp(2.0 * (w * y - z * x), -1.0, 1.0))
     yaw = torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return torch.remainder(torch.stack([roll, pitch, yaw], dim=-1), 2 * torch.pi)
+    return torch.stack([roll, pitch, yaw], dim=-1)
+
+
+def euler_xyz(q: torch.Tensor) -> torch.Tensor:
+    """Roll, pitch, yaw (extrinsic x-y-z, each wrapped into [0, 2 pi) like Isaac Gym's ``get_euler_xyz``)."""
+    return torch.remainder(_euler(q), 2 * torch.pi)
+
+
+def euler_xyz_signed(q: torch.Tensor) -> torch.Tensor:
+    """Roll, pitch, yaw as `euler_xyz` but in (-pi, pi] (roll, yaw) and [-pi/2, pi/2] (pitch): continuous at 0."""
+    e = _euler(q)
+    return torch.where(e <= -torch.pi, e + 2 * torch.pi, e)
+
+
+def relative_euler(q: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+    """The rotation from ``start`` to ``q`` (world frame: ``q * conj(start)``) as `euler_xyz_signed` angles.
+
+    Zero at the start orientation and continuous around it whatever the start is (no gimbal lock there).
+    """
+    return euler_xyz_signed(quat_mul(q, quat_conj(start)))
 
 
 def yaw_quat(yaw: float | torch.Tensor) -> torch.Tensor:

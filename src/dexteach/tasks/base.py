@@ -22,7 +22,7 @@ import torch
 from dexteach.sim import constants as C
 from dexteach.sim import rig
 from dexteach.sim.backend import Backend, CBackend
-from dexteach.sim.math import euler_xyz, quat_conj, quat_mul
+from dexteach.sim.math import euler_xyz, quat_conj, quat_mul, relative_euler
 from dexteach.tasks import rewards as R
 from dexteach.tasks.config import TaskConfig
 from dexteach.tasks.observations import ObsPlan, ObsSlice
@@ -88,7 +88,7 @@ class BimanualTask(ABC):
         self.backend: Backend = self._make_backend(backend, device)
         self.device = self.backend.device
         self._resolve()
-        self._gen = torch.Generator(device="cpu")
+        self._gen = torch.Generator(device=self.device)  # on the env's device: per-step noise needs no copy
         self._seed = seed
         self._gen.manual_seed(seed)
         n, dev = self.num_envs, self.device
@@ -97,6 +97,7 @@ class BimanualTask(ABC):
         self.last_actions = torch.zeros(n, C.ACTION_DIM, device=dev)
         self._obs_noise = torch.zeros(n, self.obs_dim, device=dev)
         self._act_noise = torch.zeros(n, C.ACTION_DIM, device=dev)
+        self._obs_white = torch.zeros(n if self._gaussian_obs else 0, self.obs_dim, device=dev)  # this step's
         self._obs = torch.zeros(n, self.obs_dim, device=dev)
         self._home_rows: dict[str, np.ndarray] | None = None
         self._home_obs = torch.zeros(self.obs_dim, device=dev)
@@ -208,6 +209,7 @@ class BimanualTask(ABC):
         mujoco.mj_kinematics(m, d)
         obj = m.body(self.object_body).id
         self._home_obj_pose = np.concatenate([d.xpos[obj], d.xquat[obj]])
+        self._forearm_start = t(np.stack([d.xquat[m.body(C.name(h, "forearm")).id] for h in C.HANDS]))  # (2, 4)
         self._qpos_home_t = t(self._qpos_home)
         self._build_obs_plan(jq, jd, lo, hi)
 
@@ -262,6 +264,7 @@ class BimanualTask(ABC):
         all_ids = torch.arange(self.num_envs, device=self.device)
         self.global_step = 0
         self._redraw_noise(all_ids)
+        self._draw_obs_white()
         # a full reset is rare: let the engine do it, so that every field (sensors included) is current
         self.backend.reset_to_key(all_ids, self._home_key)
         self.episode_step.zero_()
@@ -284,8 +287,9 @@ class BimanualTask(ABC):
         a = torch.as_tensor(actions, dtype=torch.float32, device=self.device).clamp(-1.0, 1.0)
         if self.global_step % self.cfg.noise_period == 0 or self.cfg.noise_kind == "white":
             self._redraw_noise(None)
-        if self.cfg.action_noise[1] > 0:
-            a = (a + self._act_noise).clamp(-1.0, 1.0)
+        if self.cfg.noise_on("action"):
+            a = (a + self._act_noise + self._white("action")).clamp(-1.0, 1.0)
+        self._draw_obs_white()
         self._apply(a)
         time_before = self.backend.field("time").clone()
         self.backend.step(self.substeps)
@@ -344,8 +348,8 @@ class BimanualTask(ABC):
         self.episode_step.masked_fill_(done, 0)
         self.last_actions.masked_fill_(done[:, None], 0.0)
         start = self._home_obs.expand_as(obs)
-        if self.cfg.obs_noise[1] > 0:
-            start = start + self._obs_noise
+        if self.cfg.noise_on("obs"):
+            start = start + self._noise_now()
         obs = torch.where(done[:, None], start, obs)
         self._obs = obs
         return obs.clone(), reward, terminated, truncated, info
@@ -414,21 +418,25 @@ class BimanualTask(ABC):
 
     def _observe(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
         obs = self._observe_clean(src, q, ids)
-        if self.cfg.obs_noise[1] > 0:
-            obs += self._obs_noise if ids is None else self._obs_noise[ids]
+        if self.cfg.noise_on("obs"):
+            obs += self._noise_now(ids)
         return obs
 
     def _reset_obs(self, ids: torch.Tensor) -> torch.Tensor:
         """Observation right after a reset: the cached start observation plus each env's noise."""
         obs = self._home_obs.expand(ids.numel(), -1).clone()
-        if self.cfg.obs_noise[1] > 0:
-            obs += self._obs_noise[ids]
+        if self.cfg.noise_on("obs"):
+            obs += self._noise_now(ids)
         return obs
 
     def _observe_clean(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
         n = src.shape[0]
         last = (self.last_actions if ids is None else self.last_actions[ids]).to(src.dtype).view(n, 2, -1)
-        euler = euler_xyz(src[:, self._forearm_quat_idx])  # (n, 2, 3)
+        quat = src[:, self._forearm_quat_idx]  # (n, 2, 4)
+        if self.cfg.euler_frame == "start":  # continuous around the start pose (the default layout)
+            euler = relative_euler(quat, self._forearm_start.expand_as(quat))
+        else:  # the reference's absolute angles in [0, 2 pi), seams and gimbal lock included
+            euler = euler_xyz(quat)  # (n, 2, 3)
         parts = [src, torch.cat([euler, last], dim=-1).view(n, -1)]  # computed blocks in declaration order
         if self._goal is not None:
             g = self._goal_pose_t.to(src.dtype).expand(n, 7)  # [warp] was .double(): src is the backend dtype
@@ -450,15 +458,63 @@ class BimanualTask(ABC):
         self.episode_step[ids] = 0
         self.last_actions[ids] = 0.0
 
+    @property
+    def _gaussian_obs(self) -> bool:
+        return self.cfg.noise_kind == "gaussian" and self.cfg.noise_on("obs")
+
+    def noise_scale(self) -> float:
+        """Isaac's schedule factor of the ``gaussian`` noise now (1 for the other kinds).
+
+        As Isaac Gym does, the factor is taken at the last redraw (a multiple of ``noise_period`` control steps)
+        and held until the next; it is a pure function of ``global_step``, so `get_state` covers it.
+        """
+        cfg = self.cfg
+        if cfg.noise_kind != "gaussian" or cfg.noise_schedule == "none":
+            return 1.0
+        k = (self.global_step // cfg.noise_period) * cfg.noise_period
+        if cfg.noise_schedule == "linear":
+            return min(k, cfg.noise_schedule_steps) / cfg.noise_schedule_steps
+        return float(k >= cfg.noise_schedule_steps)
+
+    def _white(self, which: str) -> torch.Tensor | float:
+        """``gaussian``: this step's white noise (N, dim) ~ scale * N(mean, sigma^2); else 0."""
+        if self.cfg.noise_kind != "gaussian":
+            return 0.0
+        mean, sigma = self.cfg.obs_noise if which == "obs" else self.cfg.action_noise
+        if mean == 0 and sigma == 0:
+            return 0.0
+        dim = self.obs_dim if which == "obs" else C.ACTION_DIM
+        z = torch.randn(self.num_envs, dim, generator=self._gen, device=self._gen.device)
+        return (self.noise_scale() * (mean + sigma * z)).to(self.device)
+
+    def _draw_obs_white(self) -> None:
+        if self._gaussian_obs:
+            self._obs_white.copy_(self._white("obs"))
+
+    def _noise_now(self, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """The observation noise of this step: held / correlated part plus (``gaussian``) the white part."""
+        noise = self._obs_noise + self._obs_white if self._gaussian_obs else self._obs_noise
+        return noise if ids is None else noise[ids]
+
     def _redraw_noise(self, ids: torch.Tensor | None) -> None:
         n = self.num_envs if ids is None else ids.numel()
-        for attr, (lo, hi), dim in (("_obs_noise", self.cfg.obs_noise, self.obs_dim),
-                                    ("_act_noise", self.cfg.action_noise, C.ACTION_DIM)):
-            if hi <= 0:
-                continue
-            mag = lo + (hi - lo) * torch.rand(n, dim, generator=self._gen)
-            sign = torch.randint(0, 2, (n, dim), generator=self._gen) * 2 - 1
-            val = (mag * sign).to(self.device)
+        gaussian = self.cfg.noise_kind == "gaussian"
+        scale = self.noise_scale()
+        g = self._gen
+        for attr, (lo, hi), dim in (
+                ("_obs_noise", self.cfg.obs_noise_correlated if gaussian else self.cfg.obs_noise, self.obs_dim),
+                ("_act_noise", self.cfg.action_noise_correlated if gaussian else self.cfg.action_noise,
+                 C.ACTION_DIM)):
+            if gaussian:  # Isaac's correlated part: scale * N(mean, sigma^2), held for noise_period steps
+                if lo == 0 and hi == 0:
+                    continue
+                val = (scale * (lo + hi * torch.randn(n, dim, generator=g, device=g.device))).to(self.device)
+            else:
+                if hi <= 0:
+                    continue
+                mag = lo + (hi - lo) * torch.rand(n, dim, generator=g, device=g.device)
+                sign = torch.randint(0, 2, (n, dim), generator=g, device=g.device) * 2 - 1
+                val = (mag * sign).to(self.device)
             if ids is None:
                 getattr(self, attr).copy_(val)
             else:

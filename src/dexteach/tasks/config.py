@@ -15,17 +15,40 @@ class TaskConfig:
 
     reward: Literal["thesis", "bidexhands"] = "thesis"
     """Reward formulas: the thesis's eq. 20-24 exactly, or the Bi-DexHands reference code (gates, coefficients)."""
-    obs_layout: Literal["reference", "thesis"] = "reference"
-    """Observation layout: the reference full state (417 / 425 dims) or with the goal entries added (+11)."""
-    obs_noise: tuple[float, float] = (0.0, 0.0)
-    """Table I N_O: range of the observation-noise magnitude; the thesis preset uses (0, 0.002)."""
-    action_noise: tuple[float, float] = (0.0, 0.0)
-    """Table I N_a: range of the action-noise magnitude; the thesis preset uses (0, 0.05)."""
-    noise_period: int = 600
-    """Table I f_n: control steps between two draws of the noise (held in between)."""
-    noise_kind: Literal["held", "white"] = "held"
+    obs_layout: Literal["default", "reference", "thesis"] = "default"
+    """Observation layout: ``default`` = the reference full state (417 / 425 dims) with continuous hand angles
+    (see ``hand_euler``); ``reference`` = the reference full state bit for bit (absolute Euler angles in
+    [0, 2 pi), a seam at every start pose); ``thesis`` = Table I's state: the reference plus the goal entries
+    (+11 -> 428; 436 for grasp-and-place), with the reference's absolute angles as the thesis ran them."""
+    hand_euler: Literal["layout", "start", "world"] = "layout"
+    """The 2 x 3 ``hand_euler`` entries: ``start`` = the forearm's rotation since its start orientation as XYZ
+    Euler angles in (-pi, pi] (0 at reset, continuous around it); ``world`` = the absolute orientation as
+    Isaac Gym's ``get_euler_xyz`` (each angle in [0, 2 pi)); ``layout`` = ``start`` for the default layout,
+    ``world`` for ``reference`` and ``thesis``."""
+    noise_kind: Literal["held", "white", "gaussian"] = "held"
     """``held``: a per-env noise vector (magnitudes uniform in the range, random signs) drawn every
-    ``noise_period`` steps and added to every step until the next draw; ``white``: a fresh draw every step."""
+    ``noise_period`` steps and added to every step until the next draw; ``white``: such a draw every step;
+    ``gaussian``: Isaac Gym's domain randomisation (the thesis preset): Gaussian white noise drawn every step
+    plus a correlated Gaussian part redrawn every ``noise_period`` steps."""
+    obs_noise: tuple[float, float] = (0.0, 0.0)
+    """Table I N_O. ``held``/``white``: range (lo, hi) of the noise magnitude; ``gaussian``: (mean, sigma) of
+    the white noise, as Isaac's ``range``. The thesis preset: Gaussian (0, 0.002)."""
+    action_noise: tuple[float, float] = (0.0, 0.0)
+    """Table I N_a, read as ``obs_noise``. The thesis preset: Gaussian (0, 0.05)."""
+    obs_noise_correlated: tuple[float, float] = (0.0, 0.0)
+    """``gaussian`` only: (mean, sigma) of the correlated observation noise (Isaac's ``range_correlated``)."""
+    action_noise_correlated: tuple[float, float] = (0.0, 0.0)
+    """``gaussian`` only: (mean, sigma) of the correlated action noise."""
+    noise_period: int = 600
+    """Table I f_n: control steps between two draws of the held or correlated noise (Isaac's ``frequency``)."""
+    noise_schedule: Literal["none", "linear", "constant"] = "none"
+    """``gaussian`` only: scale of the noise over the env's control steps (``global_step``: one per `step` call
+    of the batch, i.e. per env): ``none`` = full from the start; ``linear`` = min(k, steps) / steps;
+    ``constant`` = 0 before
+    ``noise_schedule_steps``, then full (Isaac's schedules). As in Isaac, the scale is taken at each redraw
+    (every ``noise_period`` steps) and held until the next."""
+    noise_schedule_steps: int = 40000
+    """Isaac's ``schedule_steps``: control steps until the noise reaches full scale."""
     timestep: float = 1.0 / 120.0
     """Physics step in seconds (the reference: 120 Hz physics)."""
     substeps: int = 2
@@ -51,12 +74,30 @@ class TaskConfig:
 
     def validate(self) -> None:
         """Check value ranges the type system does not."""
-        for name in ("obs_noise", "action_noise"):
+        gaussian = self.noise_kind == "gaussian"
+        for name in ("obs_noise", "action_noise", "obs_noise_correlated", "action_noise_correlated"):
             lo, hi = getattr(self, name)
-            if not 0.0 <= lo <= hi:
+            if gaussian and not hi >= 0.0:
+                raise DexteachError(f"{name} must be (mean, sigma) with sigma >= 0, got {(lo, hi)}")
+            if not gaussian and not 0.0 <= lo <= hi:
                 raise DexteachError(f"{name} must be a range 0 <= lo <= hi, got {(lo, hi)}")
-        if self.substeps < 1 or self.noise_period < 1 or self.timestep <= 0:
-            raise DexteachError("substeps and noise_period must be >= 1 and timestep > 0")
+        if self.substeps < 1 or self.noise_period < 1 or self.timestep <= 0 or self.noise_schedule_steps < 1:
+            raise DexteachError("substeps, noise_period and noise_schedule_steps must be >= 1 and timestep > 0")
+
+    def noise_on(self, which: str) -> bool:
+        """Whether the ``"obs"`` or ``"action"`` noise can be non-zero."""
+        white = self.obs_noise if which == "obs" else self.action_noise
+        if self.noise_kind != "gaussian":
+            return white[1] > 0
+        corr = self.obs_noise_correlated if which == "obs" else self.action_noise_correlated
+        return any(v != 0 for v in (*white, *corr))
+
+    @property
+    def euler_frame(self) -> str:
+        """The resolved ``hand_euler`` choice: ``start`` or ``world``."""
+        if self.hand_euler != "layout":
+            return self.hand_euler
+        return "start" if self.obs_layout == "default" else "world"
 
 
 def _literal_choices(cfg_type: type, name: str) -> tuple[Any, ...] | None:
@@ -85,8 +126,20 @@ def build_config(cfg_type: type[TaskConfig], overrides: dict[str, Any]) -> TaskC
     return cfg
 
 
-#: The thesis preset (Table I): noise on.
-THESIS_PRESET: dict[str, Any] = {"obs_noise": (0.0, 0.002), "action_noise": (0.0, 0.05)}
+#: The thesis preset: Table I's state (428 dims) and noise, as Isaac Gym's domain randomisation of the reference
+#: task files ran it (white sigma 0.002 / 0.05 every step, correlated 0.001 / 0.015 redrawn every 600 steps,
+#: linear schedule over the first 40 000 control steps).
+THESIS_PRESET: dict[str, Any] = {
+    "obs_layout": "thesis",
+    "noise_kind": "gaussian",
+    "obs_noise": (0.0, 0.002),
+    "action_noise": (0.0, 0.05),
+    "obs_noise_correlated": (0.0, 0.001),
+    "action_noise_correlated": (0.0, 0.015),
+    "noise_period": 600,
+    "noise_schedule": "linear",
+    "noise_schedule_steps": 40000,
+}
 PRESETS: dict[str, dict[str, Any]] = {"default": {}, "thesis": THESIS_PRESET}
 
 __all__ = ["TaskConfig", "build_config", "PRESETS", "field"]

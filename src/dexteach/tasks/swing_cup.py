@@ -57,10 +57,11 @@ class SwingCup(BimanualTask):
         objects.cup(spec, (0.0, 0.0, TABLE_TOP))
 
     def placements(self) -> dict[str, rig.HandPlacement]:
-        """Beside the handles, fingers towards -x, palms facing the cup."""
+        """Beside and above the handles, fingers towards -x, palms facing the cup; eq. 20 sums ~0.9 m at reset
+        (the reference's (0.35, +-0.2, 0.8) gives 1.1-1.2 m on our cup; docs/simulator.md)."""
         return {
-            "right": rig.HandPlacement((0.45, 0.15, 0.70), fingers=(-1, 0, 0), palm=(0, -1, 0)),
-            "left": rig.HandPlacement((0.45, -0.15, 0.74), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+            "right": rig.HandPlacement((0.45, 0.18, 0.76), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.45, -0.18, 0.80), fingers=(-1, 0, 0), palm=(0, 1, 0)),
         }
 
     def goal_pose(self) -> np.ndarray:
