@@ -60,10 +60,12 @@ class CloseDoor(BimanualTask):
         objects.door(spec, opens_towards=-1.0 if self.outward else 1.0)
 
     def placements(self) -> dict[str, rig.HandPlacement]:
-        """Inward: outside the open leaves, palms facing them, 0.6 m behind the bars' hinge-side end; outward: in
-        front of the door. Inward sits 0.1 m further back (x) and 6 cm further out (y) than the reference's
-        (0.9, +-0.5, 0.6): there our fingertips would start within the reach threshold of the bars
-        (eq. 20 sums 0.37 m), so "reach" would be empty (docs/simulator.md, reset distances)."""
+        """Inward: outside the open leaves, palms facing them; outward: in front of the door.
+
+        Inward sits 0.1 m further back (x) and 6 cm further out (y) than the reference's (0.9, +-0.5, 0.6): there
+        our fingertips would start within the reach threshold of the bars (eq. 20 sums 0.37 m), so "reach" would
+        be empty (docs/simulator.md, reset distances).
+        """
         if self.outward:
             return {
                 "right": rig.HandPlacement((0.55, 0.2, 0.6), fingers=(-1, 0, 0), palm=(0, 1, 0)),

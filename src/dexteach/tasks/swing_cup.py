@@ -57,8 +57,11 @@ class SwingCup(BimanualTask):
         objects.cup(spec, (0.0, 0.0, TABLE_TOP))
 
     def placements(self) -> dict[str, rig.HandPlacement]:
-        """Beside and above the handles, fingers towards -x, palms facing the cup; eq. 20 sums ~0.9 m at reset
-        (the reference's (0.35, +-0.2, 0.8) gives 1.1-1.2 m on our cup; docs/simulator.md)."""
+        """Beside and above the handles, fingers towards -x, palms facing the cup.
+
+        Eq. 20 sums ~0.9 m at reset (the reference's (0.35, +-0.2, 0.8) gives 1.1-1.2 m on our cup; the earlier
+        (0.45, +-0.15, 0.70/0.74) gave 0.6 m, too close to the 0.5 m reach threshold; docs/simulator.md).
+        """
         return {
             "right": rig.HandPlacement((0.45, 0.18, 0.76), fingers=(-1, 0, 0), palm=(0, -1, 0)),
             "left": rig.HandPlacement((0.45, -0.18, 0.80), fingers=(-1, 0, 0), palm=(0, 1, 0)),
