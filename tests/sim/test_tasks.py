@@ -60,9 +60,10 @@ def test_truncation_at_episode_length(env):
 
 
 def test_same_seed_same_rollout_with_noise():
-    a_env = dexteach.make_vec("open_scissors", N, seed=7, preset="thesis")
-    b_env = dexteach.make_vec("open_scissors", N, seed=7, preset="thesis")
-    c_env = dexteach.make_vec("open_scissors", N, seed=8, preset="thesis")
+    kw = {"preset": "thesis", "noise_schedule": "none"}  # full noise from step 0 (the preset ramps it up)
+    a_env = dexteach.make_vec("open_scissors", N, seed=7, **kw)
+    b_env = dexteach.make_vec("open_scissors", N, seed=7, **kw)
+    c_env = dexteach.make_vec("open_scissors", N, seed=8, **kw)
     oa, ob, oc = a_env.reset(), b_env.reset(), c_env.reset()
     gen = torch.Generator().manual_seed(1)
     for _ in range(15):
@@ -76,7 +77,7 @@ def test_same_seed_same_rollout_with_noise():
 
 @pytest.mark.parametrize("task", TASKS)
 def test_state_round_trip_is_exact(task):
-    env = dexteach.make_vec(task, N, seed=1, preset="thesis")
+    env = dexteach.make_vec(task, N, seed=1, preset="thesis", noise_schedule="none")
     env.reset()
     gen = torch.Generator().manual_seed(2)
     for _ in range(5):
@@ -223,7 +224,7 @@ def test_stepping_under_inference_mode_then_resetting_outside():
         for _ in range(3):
             env.step(torch.zeros(2, 52))
     obs = env.reset()  # must not raise on inference tensors
-    assert obs.shape == (2, 417)
+    assert obs.shape == (2, 428)  # the thesis preset's Table I layout
 
 
 def test_quantities_are_current_after_a_repeat_reset():
