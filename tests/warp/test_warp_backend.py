@@ -245,3 +245,31 @@ def test_train_cli_on_warp(warp_cache, tmp_path, capsys):
     assert result["iteration"] == 1
     lines = (out / "metrics.jsonl").read_text().splitlines()
     assert json.loads(lines[-1])["iteration"] == 1
+
+
+def test_default_hand_euler_is_continuous_on_both_backends(warp_env, c_env):
+    """Small turns of each hand's base about the start pose move ``hand_euler`` a little, the same on C and warp."""
+    import mujoco
+
+    warp_env.reset(), c_env.reset()
+    start = c_env.get_state()
+    for hand, prefix in (("right", "rh"), ("left", "lh")):
+        sl = c_env.obs_slice(f"{hand}/hand_euler")
+        adr = c_env.model.jnt_qposadr[c_env.model.joint(f"{prefix}/base_ball").id]
+        for axis in range(3):
+            st = copy.deepcopy(start)
+            del st["obs"]
+            q = st["physics"]["qpos"][:, adr:adr + 4].astype(np.float64)
+            turn = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(turn, np.eye(3)[axis], 0.03)
+            for i in range(NUM_ENVS):
+                out = np.zeros(4)
+                mujoco.mju_mulQuat(out, q[i], turn)
+                st["physics"]["qpos"][i, adr:adr + 4] = out
+            c_env.set_state(st)
+            warp_env.set_state(st)
+            ec, ew = c_env.observation()[:, sl], warp_env.observation()[:, sl]
+            assert float(ec.abs().max()) == pytest.approx(0.03, abs=1.5e-3)  # the turn, not a 2 pi seam
+            torch.testing.assert_close(ew, ec, atol=2e-5, rtol=0)
+    c_env.set_state(start)
+    warp_env.reset()
