@@ -118,7 +118,7 @@ class TrainCmd:
                 setattr(cfg, name, getattr(self, name))
         if self.on_missing_demos is not None:
             cfg.curriculum.on_missing_demos = self.on_missing_demos
-        if self.task != "toy":  # simulator tasks: Table I noise with the thesis preset, backend, overrides
+        if self.task != "toy":  # simulator tasks: the thesis preset = Table I's state + noise; backend, overrides
             from dexteach.commands.sim import _parse_config
 
             cfg.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default",

@@ -21,7 +21,8 @@ def make_vec(task: str, num_envs: int, seed: int = 0, device: str = "cpu", *, ba
              preset: str = "default", **config: Any) -> BimanualTask:
     """A batched env of ``task`` with ``num_envs`` copies (see `dexteach.vec_env.VecEnv`).
 
-    ``preset`` (``default`` | ``thesis``) sets Table I noise; ``config`` overrides any field of the task's
+    ``preset`` (``default`` | ``thesis``): ``thesis`` sets Table I's state (the 428-dim ``thesis`` layout) and
+    noise (Isaac Gym's Gaussian domain randomisation, docs/simulator.md); ``config`` overrides any field of the task's
     config dataclass (e.g. ``reward="bidexhands"``, ``obs_layout="thesis"``, ``variant="outward"``).
     """
     check_choice("task", task, TASKS)

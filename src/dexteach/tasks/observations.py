@@ -5,7 +5,9 @@ rescaled to [-1, 1], 24 joint velocities x 0.2, 24 joint forces x 10, 5 fingerti
 angvel), 5 fingertip force/torque x 10, the hand centre, the forearm orientation as Euler xyz and the hand's
 26 last actions. Then the object: pose (7), linear velocity, angular velocity x 0.2, and the task's extras
 (two handle points -> 417, or bucket and cube poses -> 425). The ``thesis`` layout inserts the goal pose (7)
-and the object-to-goal quaternion (4) after the object block (-> 428).
+and the object-to-goal quaternion (4) after the object block (-> 428; 436 for grasp-and-place). The hand
+angles are the forearm's rotation since its start pose in the ``default`` layout, the reference's absolute
+Euler angles in ``reference`` and ``thesis`` (config ``hand_euler``).
 
 Every entry is ``source[:, index] * scale + offset`` of one concatenated row
 ``[qpos | qvel | joint forces | sensordata | computed blocks]``, so the whole observation is one gather and
