@@ -182,6 +182,9 @@ def test_table1_noise_is_held_then_redrawn():
     ({"reward": "dense"}, "'thesis', 'bidexhands'"),
     ({"colour": 3}, "valid keys"),
     ({"obs_noise": (0.1, 0.0)}, "0 <= lo <= hi"),
+    ({"noise_kind": "gaussian", "action_noise": (0.0, -0.05)}, "sigma >= 0"),
+    ({"noise_schedule_steps": 0}, "noise_schedule_steps must be >= 1"),
+    ({"hand_euler": "body"}, "'layout', 'start', 'world'"),
 ])
 def test_bad_config_is_one_clear_error(kwargs, match):
     task = kwargs.pop("task", "open_scissors")
