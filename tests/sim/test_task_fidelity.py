@@ -65,12 +65,14 @@ def test_default_hand_euler_is_continuous_at_every_start_pose(task):
         assert max(jumps) > 3.0  # the reference layout keeps its seam (a turn of 0.02 rad reads as ~2 pi or pi)
 
 
-def test_base_torque_steps_move_default_hand_euler_a_little():
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_base_torque_steps_move_default_hand_euler_a_little(sign):
+    # on the reference angles three such steps moved an entry by 4.3-5.0 in every task (a seam crossing)
     for task in dexteach.TASKS:
         env = dexteach.make_vec(task, 1)
         o0 = env.reset()
         a = torch.zeros(1, 52)
-        a[0, 3:6] = a[0, 29:32] = 0.05  # a small base torque on both hands
+        a[0, 3:6] = a[0, 29:32] = sign * 0.05  # a small base torque on both hands
         for _ in range(3):
             obs, *_ = env.step(a)
         for hand in ("right", "left"):
