@@ -71,11 +71,51 @@ def test_thesis_literal_reading_is_pinned_at_bounds():
 
 
 def test_thesis_wrist_rows_from_palm_rotation():
-    # rotate the palm about its own normal (-0.3 rad) and lateral axis (0.2 rad), in the palm-local frame
+    # rotate the palm about its back (+Y, -0.3 rad: the fingers turn right, Leap yaw +0.3) and lateral axis (0.2)
     q = quat_mul(NEUTRAL_PALM_QUAT, rotvec_to_quat(np.array([0.2, -0.3, 0.0])))
     out = retarget(ThesisRetargeter(), {}, quat=q)[0]
-    assert out["WRJ1"] == pytest.approx(-0.5 * -0.3 - 0.5, abs=1e-9)
+    assert out["WRJ1"] == pytest.approx(-0.489, abs=1e-3)  # -0.5 * 0.3 - 0.5 = -0.65, clipped to the ulnar bound
     assert out["WRJ0"] == pytest.approx(-1.5 * 0.2, abs=1e-9)
+    q = quat_mul(NEUTRAL_PALM_QUAT, rotvec_to_quat(np.array([0.0, 0.2, 0.0])))  # fingers left: yaw -0.2
+    assert retarget(ThesisRetargeter(), {}, quat=q)[0]["WRJ1"] == pytest.approx(-0.5 * -0.2 - 0.5, abs=1e-9)
+
+
+def _turned(side: str, towards: str, angle: float) -> tuple[dict, dict]:
+    """WRJ1 of the thesis / literal retargeters for a palm-down hand turned about the vertical.
+
+    ``towards`` is "radial" (the fingers swing to the thumb's side) or "ulnar"; the thumb's side is read off the
+    constructed skeleton, so the test does not assume which way the hand model is built.
+    """
+    joints, _ = build_skeleton({}, side)
+    thumb_side = np.sign(joints[J["THUMB_TIP"], 1] - joints[J["PALM"], 1])  # +1: thumb at +y (the teacher's left)
+    sign = thumb_side if towards == "radial" else -thumb_side  # about +z, a positive turn moves +x fingers to +y
+    q = quat_mul(rotvec_to_quat(np.array([0.0, 0.0, sign * angle])), NEUTRAL_PALM_QUAT)
+    tip0 = build_skeleton({}, side)[0][J["MIDDLE_TIP"]]
+    tip = build_skeleton({}, side, palm_quat=q)[0][J["MIDDLE_TIP"]]
+    assert np.sign(tip[1] - tip0[1]) == sign  # the constructed turn is what we say it is
+    out = {name: retarget(make_retargeter(name), {}, side, q)[0]["WRJ1"] for name in ("thesis", "thesis-literal")}
+    return out, {"points_right": sign < 0}
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_wrj1_follows_leap_yaw_radial_and_ulnar(side):
+    lo, hi = JOINT_RANGES[JOINT_INDEX["WRJ1"]]
+    assert (lo, hi) == pytest.approx((-0.489, 0.14), abs=1e-3)
+    for towards in ("radial", "ulnar"):
+        for angle in (0.1, 0.3):
+            out, how = _turned(side, towards, angle)
+            yaw = angle if how["points_right"] else -angle  # Leap: positive when the hand points to the right
+            assert out["thesis"] == pytest.approx(np.clip(-0.5 * yaw - 0.5, lo, hi), abs=1e-9), (towards, angle)
+            assert out["thesis-literal"] == pytest.approx(np.clip(0.5 * yaw - 0.5, lo, hi), abs=1e-9)
+    # right hand: a radial turn (towards the thumb) raises WRJ1 off the ulnar bound, as a right Shadow wrist does;
+    # the sim's left hand is a right-hand model too, so the human left hand's ulnar turn (fingers left) raises it
+    raises = "radial" if side == "right" else "ulnar"
+    other = "ulnar" if raises == "radial" else "radial"
+    assert _turned(side, raises, 0.3)[0]["thesis"] == pytest.approx(-0.35, abs=1e-9)
+    assert _turned(side, raises, 0.3)[0]["thesis"] > _turned(side, raises, 0.1)[0]["thesis"]
+    assert _turned(side, other, 0.3)[0]["thesis"] == pytest.approx(lo, abs=1e-9)
+    # the literal reading does the opposite (the bug of issue 9): a right radial turn of 0.3 hits the ulnar bound
+    assert _turned(side, raises, 0.3)[0]["thesis-literal"] == pytest.approx(lo, abs=1e-9)
 
 
 @pytest.mark.parametrize("side", ["right", "left"])

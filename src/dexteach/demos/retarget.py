@@ -16,7 +16,8 @@ thumb_proximal / _intermediate /      THUMB_METACARPAL (CMC) / THUMB_PROXIMAL (M
 _distal / _tip                        THUMB_DISTAL (IP) / THUMB_TIP
 palm_pos, palm_normal                 palm position; palm normal = -Y of the palm quaternion (volar)
 palm_rot                              rotation vector of q_neutral^-1 * q_palm in the neutral palm frame,
-                                      reordered (about normal, about lateral, about distal)
+                                      reordered (about normal, about lateral, about distal); the first
+                                      entry is Leap's yaw: about the palm normal (-Y), + = fingers to the right
 ====================================  ===========================================
 
 ``palm_normal`` is a direction, so in the THJ4 / LFJ4 rows it is used as the vector ``c - b`` itself.
@@ -30,9 +31,13 @@ the motion matches the MJCF's positive direction (checked on the model: + finger
 - finger J1/J2: ``pi - theta`` (the bend angle); THJ0/THJ1: ``theta - pi`` as written (negative = flexion);
 - FFJ3: ``theta - 1.71`` as written (its reference, the middle MCP, is on the ulnar side);
 - MFJ3 / RFJ3 / LFJ3 / THJ4 / LFJ4: ``c - theta`` (reference on the radial side / the palm normal);
-- THJ2 = 0, THJ3 = 1.1, WRJ0 = -1.5 palm_rot[1], WRJ1 = -0.5 palm_rot[0] - 0.5 as written.
+- THJ2 = 0, THJ3 = 1.1, WRJ0 = -1.5 palm_rot[1], WRJ1 = -0.5 palm_rot[0] - 0.5 as written, with palm_rot[0] the
+  Leap yaw the thesis cites (positive when the hand points to the right). For a right hand a radial turn (fingers
+  to the left, towards the thumb) then raises WRJ1 towards its radial bound 0.14. Both sim hands are right-hand
+  models (as in the reference), so the same formula turns the sim's left hand the same way in the world.
 
-``convention="literal"`` evaluates the table exactly as printed (for comparison). Both clip to the table ranges.
+``convention="literal"`` evaluates the table exactly as printed (for comparison), with palm_rot[0] taken about
+the back of the hand (+Y), which deviates the wrist opposite to the human's. Both clip to the table ranges.
 
 **SignedRetargeter**: signed angles about each joint's axis, no arccos. Palm frame from the joints (distal =
 wrist -> middle MCP, volar normal from the index-ring MCP line, chirality-aware). Per finger: abduction J3 = the
@@ -91,10 +96,17 @@ def _check(joints: np.ndarray, palm: np.ndarray, side: str) -> tuple[np.ndarray,
     return joints, palm
 
 
-def palm_rot(palm_quat: np.ndarray, neutral: np.ndarray = NEUTRAL_PALM_QUAT) -> np.ndarray:
-    """Thesis ``palm_rot``: (about normal, about lateral, about distal) of q_neutral^-1 q, (..., 3) rad."""
+def palm_rot(palm_quat: np.ndarray, neutral: np.ndarray = NEUTRAL_PALM_QUAT, leap_yaw: bool = True) -> np.ndarray:
+    """Thesis ``palm_rot``: (about normal, about lateral, about distal) of q_neutral^-1 q, (..., 3) rad.
+
+    ``leap_yaw``: the first entry is about the palm normal (-Y, volar), so it is positive when the fingers turn to
+    the right (Leap's yaw); False takes it about +Y (the back of the hand), the old literal reading.
+    """
     rv = quat_to_rotvec(quat_mul(quat_conj(neutral), palm_quat))  # in the neutral palm-local frame (X, Y, Z)
-    return rv[..., [1, 0, 2]]
+    out = rv[..., [1, 0, 2]]
+    if leap_yaw:
+        out[..., 0] = -out[..., 0]
+    return out
 
 
 class _Base:
@@ -164,7 +176,7 @@ class ThesisRetargeter(_Base):
         put("THJ3", 1.1)
         put("THJ4", th4 + 1.1 if lit else 1.1 - th4)
         put("LFJ4", lf4 + 1.0 if lit else 1.0 - lf4)
-        rot = palm_rot(palm[:, 3:], self.neutral)
+        rot = palm_rot(palm[:, 3:], self.neutral, leap_yaw=not lit)
         put("WRJ0", -rot[:, 1] * 1.5)
         put("WRJ1", -rot[:, 0] * 0.5 - 0.5)
         return self._clip(out), self._palm_target(palm)
