@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -23,6 +23,50 @@ def _load(path: Path, task: str | None = None):
     from dexteach.demos import load_demos
 
     return load_demos(path, expect_task=task)
+
+
+def _recording_env(task_name: str, seed: int, preset: str, env: list[str]):
+    """The 1-env task demos are recorded in, with ``--preset`` and ``--env KEY=VALUE`` (the parser of `train`)."""
+    from dexteach.commands.sim import _parse_config
+    from dexteach.tasks import make_vec
+
+    check_choice("task", task_name, _task_names())
+    overrides = _parse_config(env)
+    return make_vec(task_name, 1, seed=seed, preset=preset, **overrides), overrides
+
+
+def _subtask_index(task, name: str | None) -> int | None:
+    if name is None:
+        return None
+    check_choice("subtask", name, task.subtasks)
+    return list(task.subtasks).index(name)
+
+
+def _start_states(task, source: str | None, subtask: int | None):
+    """``--from-state`` resolved for ``task`` (None without it); warns when the stored task config differs."""
+    if source is None:
+        return None
+    from dexteach.demos.record import StateCodec, task_config_dict
+    from dexteach.demos.start_states import config_differences, load_start_states
+
+    starts = load_start_states(source, StateCodec(task), task.name, subtask)
+    diff = config_differences(starts.task_config, task_config_dict(task))
+    if diff:
+        print(f"note: the start states were saved under another task config ({', '.join(diff)} differ); "
+              f"pass --env to match it")
+    print(f"starting from {len(starts.states)} state(s) of {starts.source}")
+    return starts
+
+
+def _demo_writer(out: Path, task, rt, overrides: dict, extra: dict):
+    """A `DemoWriter` saving the file after every episode (and telling about stale temp files it removed)."""
+    from dexteach.demos.dataset import DemoWriter
+    from dexteach.demos.record import make_dataset
+
+    writer = DemoWriter(out, lambda eps: make_dataset(task, eps, rt, overrides, extra))
+    for tmp in writer.removed_tmp:
+        print(f"removed a stale temp file of an interrupted write: {tmp}")
+    return writer
 
 
 def _default_out(task: str, kind: str) -> Path:
@@ -57,35 +101,59 @@ class RecordCmd:
     """Open a live MuJoCo viewer when a display exists."""
     teacher: str = ""
     """Name of the demonstrator (stored per episode)."""
+    env: list[str] = field(default_factory=list)
+    """Task config overrides as KEY=VALUE, as for `train` (e.g. reward=bidexhands variant=outward)."""
+    preset: Literal["default", "thesis"] = "default"
+    """Task preset, as for `train` (thesis: Table I noise)."""
+    subtask: str | None = None
+    """Record only this subtask (e.g. manipulation): every step gets its label; an episode ends --hold-steps
+    steps after the subtask's predicate holds (reach: the reach predicate; manipulation: success)."""
+    from_state: str | None = None
+    """Start each episode from a saved state: a waiting run's states file (.npz), a run dir, or FILE.hdf5:EP:STEP."""
+    hold_steps: int = 15
+    """With --subtask: steps kept after the subtask is done (0 = stop at once)."""
 
     def run(self) -> int:
-        """Record and save."""
-        from dexteach.demos import save_demos
-        from dexteach.demos.record import make_dataset
+        """Record; the file is saved after every episode (Ctrl-C keeps the finished ones)."""
         from dexteach.demos.retarget import make_retargeter
         from dexteach.demos.session import SessionConfig, record_session, session_metadata
         from dexteach.demos.sources import Sampler, make_source
-        from dexteach.tasks import make_vec
 
         check_choice("task", self.task, _task_names())
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
+        if self.hold_steps < 0:
+            raise DexteachError("--hold-steps must be >= 0")
+        task, overrides = _recording_env(self.task, self.seed, self.preset, self.env)
+        subtask = _subtask_index(task, self.subtask)
+        starts = _start_states(task, self.from_state, subtask)
         src = make_source(self.source)
         max_steps = self.max_steps
         if max_steps is None and hasattr(src, "frames") and hasattr(src, "__len__"):
             max_steps = len(src)  # a replayed recording ends with its frames
-        task = make_vec(self.task, 1, seed=self.seed)
         rt = make_retargeter(self.retargeter)
-        session = SessionConfig(self.episodes, max_steps, self.viewer)
-        with src:
-            episodes = record_session(task, Sampler(src), rt, session, teacher=self.teacher)
-        if not episodes:
+        session = SessionConfig(self.episodes, max_steps, self.viewer, hold_steps=self.hold_steps)
+        out = self.out or _default_out(self.task, "record")
+        extra = {"source": self.source, "session": session_metadata(session), "subtask": self.subtask,
+                 "from_state": self.from_state}
+        writer = _demo_writer(out, task, rt, overrides, extra)
+
+        def saved(ep) -> None:
+            writer.add(ep)
+            print(f"saved episode {len(writer)} to {out}")
+
+        try:
+            with src:
+                record_session(task, Sampler(src), rt, session, teacher=self.teacher, on_episode=saved,
+                               start_states=starts.states if starts else None, subtask=subtask)
+        except KeyboardInterrupt:
+            print(f"interrupted: {len(writer)} finished episode(s) kept in {out}" if len(writer) else
+                  "interrupted before any episode was finished: nothing written")
+            raise
+        if not len(writer):
             print("no episodes recorded")
             return 1
-        out = self.out or _default_out(self.task, "record")
-        path = save_demos(make_dataset(task, episodes, rt, {}, {"source": self.source,
-                                                                "session": session_metadata(session)}), out)
-        print(f"wrote {path} ({len(episodes)} episodes)")
+        print(f"wrote {out} ({len(writer)} episodes)")
         return 0
 
 
@@ -107,16 +175,28 @@ class SynthCmd:
     """A `dexteach train` run dir: record demos from its policy (mean actions) instead of the teachers."""
     action_noise: float = 0.0
     """Gaussian noise scale added to expert actions (only with --expert)."""
+    env: list[str] = field(default_factory=list)
+    """Task config overrides as KEY=VALUE, as for `train` (e.g. reward=bidexhands variant=outward)."""
+    preset: Literal["default", "thesis"] = "default"
+    """Task preset, as for `train` (thesis: Table I noise)."""
+    subtask: str | None = None
+    """Record only this subtask (e.g. manipulation, usually with --from-state): every step gets its label; the
+    demo ends --hold-steps steps after the subtask's predicate holds (reach: the reach predicate; else success)."""
+    from_state: str | None = None
+    """Start demo i from saved state i mod n: a waiting run's states file (.npz), a run dir, or FILE.hdf5:EP:STEP."""
+    hold_steps: int = 15
+    """Steps a teacher keeps holding after success (or reach, with --subtask reach) before it stops, as a person
+    stops once the task is done; 0 = stop at success."""
+    run_to_end: bool = False
+    """Ignore success: every teacher runs its plan to the end (the behaviour before --hold-steps)."""
 
     def run(self) -> int:
-        """Record ``count`` demos and save them."""
+        """Record ``count`` demos; the file is saved after every demo (a kill keeps the finished ones)."""
         import torch
 
-        from dexteach.demos import save_demos
-        from dexteach.demos.record import Recorder, make_dataset, record_policy_episode
+        from dexteach.demos.record import Recorder, record_policy_episode
         from dexteach.demos.retarget import make_retargeter
         from dexteach.demos.teachers import make_teacher, synth_episode
-        from dexteach.tasks import make_vec
 
         check_choice("task", self.task, _task_names())
         if self.count < 1:
@@ -125,27 +205,43 @@ class SynthCmd:
             raise DexteachError("--action-noise must be >= 0")
         if self.action_noise and self.expert is None:
             raise DexteachError("--action-noise needs --expert")
+        if self.hold_steps < 0:
+            raise DexteachError("--hold-steps must be >= 0")
+        if self.expert is not None and (self.subtask or self.from_state):
+            raise DexteachError("--subtask and --from-state work with the scripted teachers, not with --expert")
         torch.set_num_threads(1)
-        task = make_vec(self.task, 1, seed=self.seed)
+        task, overrides = _recording_env(self.task, self.seed, self.preset, self.env)
+        subtask = _subtask_index(task, self.subtask)
+        starts = _start_states(task, self.from_state, subtask)
         rt = make_retargeter(self.retargeter)
-        episodes = []
+        hold = None if self.run_to_end else self.hold_steps
         if self.expert is not None:
             policy = _load_policy(self.expert, self.task, task)
-            for i in range(self.count):
-                episodes.append(record_policy_episode(task, policy, self.action_noise, seed=self.seed * 1000 + i,
-                                                      teacher=f"expert:{self.expert.name}"))
             extra = {"expert": str(self.expert), "action_noise": self.action_noise}
         else:
             rec = Recorder(task, rt)
+            extra = {"teachers": "scripted", "pd": rec.pd_config.to_dict(), "hold_steps": hold,
+                     "subtask": self.subtask, "from_state": self.from_state}
+        writer = _demo_writer(self.out, task, rt, overrides, extra)
+        try:
             for i in range(self.count):
-                episodes.append(synth_episode(rec, make_teacher(self.task, i, self.seed * 1000 + i),
-                                              seed=self.seed * 1000 + i))
-            extra = {"teachers": "scripted", "pd": rec.pd_config.to_dict()}
-        path = save_demos(make_dataset(task, episodes, rt, {}, extra), self.out)
-        for i, ep in enumerate(episodes):
-            print(f"demo {i}: {ep.teacher} {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
-                  f"reach {'yes' if ep.subtask.any() else 'no'}, success {ep.succeeded}")
-        print(f"wrote {path} ({len(episodes)} demos of {self.task})")
+                seed = self.seed * 1000 + i
+                if self.expert is not None:
+                    ep = record_policy_episode(task, policy, self.action_noise, seed=seed,
+                                               teacher=f"expert:{self.expert.name}")
+                else:
+                    start = starts.states[i % len(starts.states)] if starts else None
+                    ep = synth_episode(rec, make_teacher(self.task, i, seed), seed=seed, hold_steps=hold,
+                                       start_state=start, subtask=subtask)
+                    if starts:
+                        ep.extra["start_state"] = starts.rows[i % len(starts.states)]
+                writer.add(ep)
+                print(f"demo {i}: {ep.teacher} {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
+                      f"reach {'yes' if ep.subtask.any() else 'no'}, success {ep.succeeded}", flush=True)
+        except KeyboardInterrupt:
+            print(f"interrupted: {len(writer)} finished demo(s) kept in {self.out}")
+            raise
+        print(f"wrote {self.out} ({len(writer)} demos of {self.task})")
         return 0
 
 

@@ -7,8 +7,12 @@ full Minari dataset folder):
   datasets ``observations`` (T+1, D), ``actions`` (T, A), ``rewards``, ``terminations``, ``truncations`` (T,);
 - ``episode_<i>/infos/``: ``actions_raw`` (T, A), ``states`` (T+1, S), ``success``, ``subtask``, ``timestamps``
   (T,), ``hand_joints`` (T, 2, 26, 3), ``hand_valid`` (T, 2, 26), ``palm`` (T, 2, 7);
-- root attr ``dexteach``: JSON metadata (format, task, obs_dim, action_dim, subtasks, config, retargeter,
-  git_commit, filter, num_episodes).
+- root attr ``dexteach``: JSON metadata (format, task, obs_dim, action_dim, subtasks, config, task_config (the
+  full task configuration of the env that recorded the demos, ``dataclasses.asdict``), retargeter, git_commit,
+  filter, num_episodes).
+
+Writes are atomic (a temp file ``.<name>.<pid>.<random>.tmp`` in the same folder, then ``os.replace``);
+`DemoWriter` saves after every episode, and a temp file left by a killed writer is removed at the next start.
 
 Subtask splits never copy data: `subtask_segments` returns contiguous step ranges whose arrays are views.
 """
@@ -74,8 +78,10 @@ class DemoDataset:
 
     def __init__(self, episodes: list[Episode], task: str, subtasks: tuple[str, ...] | list[str] = (),
                  config: dict | None = None, retargeter: str = "", git_commit: str = "",
-                 filter_params: dict | None = None, obs_dim: int | None = None, action_dim: int | None = None):
+                 filter_params: dict | None = None, obs_dim: int | None = None, action_dim: int | None = None,
+                 task_config: dict | None = None):
         self.episodes = list(episodes)
+        self.task_config = None if task_config is None else dict(task_config)  # asdict(TaskConfig) of the recorder
         self.task = task
         self.subtasks = tuple(subtasks)
         self.config = dict(config or {})
@@ -101,7 +107,8 @@ class DemoDataset:
         """The file-level metadata (JSON-able)."""
         return {"format": FORMAT, "task": self.task, "obs_dim": self.obs_dim, "action_dim": self.action_dim,
                 "subtasks": list(self.subtasks), "config": self.config, "retargeter": self.retargeter,
-                "git_commit": self.git_commit, "filter": self.filter_params, "num_episodes": self.num_episodes}
+                "git_commit": self.git_commit, "filter": self.filter_params, "num_episodes": self.num_episodes,
+                "task_config": self.task_config}
 
     # ---- subtask splits (no copies)
     def subtask_masks(self, subtask: int) -> list[np.ndarray]:
@@ -149,7 +156,7 @@ class DemoDataset:
         config = config or FilterConfig()
         eps = [ep.with_actions(filter_actions(ep.actions_raw, config, ep.obs)) for ep in self.episodes]
         return DemoDataset(eps, self.task, self.subtasks, self.config, self.retargeter, self.git_commit,
-                           config.to_dict(), self.obs_dim, self.action_dim)
+                           config.to_dict(), self.obs_dim, self.action_dim, self.task_config)
 
 
 def _write(f, dataset: DemoDataset) -> None:
@@ -168,13 +175,46 @@ def _write(f, dataset: DemoDataset) -> None:
             infos.create_dataset(name, data=getattr(ep, name))
 
 
+def _tmp_prefix(path: Path) -> str:
+    return f".{path.name}."
+
+
+def clean_stale_tmp(path: str | os.PathLike) -> list[Path]:
+    """Remove temp files of ``path`` left by writers that are gone (killed mid-write); returns what was removed.
+
+    Our temp names carry the writer's pid (``.<name>.<pid>.<random>.tmp``); a file whose pid no longer runs is
+    stale. Temp files of a live writer are kept.
+    """
+    path = Path(path)
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for tmp in path.parent.glob(f"{_tmp_prefix(path)}*.tmp"):
+        pid_text = tmp.name[len(_tmp_prefix(path)):].split(".", 1)[0]
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and _pid_alive(int(pid_text)):
+            continue
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # somebody else's process: alive
+        return True
+    return True
+
+
 def save_demos(dataset: DemoDataset, path: str | os.PathLike) -> Path:
     """Write ``dataset`` to ``path`` atomically (a temp file in the same folder, then ``os.replace``)."""
     import h5py
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{_tmp_prefix(path)}{os.getpid()}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as f:
@@ -184,6 +224,28 @@ def save_demos(dataset: DemoDataset, path: str | os.PathLike) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+class DemoWriter:
+    """Saves a growing demo file after every episode, so a kill or Ctrl-C loses no finished episode.
+
+    ``make(episodes) -> DemoDataset`` wraps the episodes with the file's metadata; each `add` rewrites the whole
+    file atomically (demo files are small: a few MB for a few dozen episodes). Stray temp files of ``path`` from a
+    killed writer are removed when the writer is created.
+    """
+
+    def __init__(self, path: str | os.PathLike, make):
+        self.path, self.make = Path(path), make
+        self.episodes: list[Episode] = []
+        self.removed_tmp = clean_stale_tmp(self.path)
+
+    def add(self, episode: Episode) -> Path:
+        """Append ``episode`` and save every episode so far."""
+        self.episodes.append(episode)
+        return save_demos(self.make(self.episodes), self.path)
+
+    def __len__(self) -> int:
+        return len(self.episodes)
 
 
 def _read_episode(g) -> Episode:
@@ -219,7 +281,7 @@ def load_demos(path: str | os.PathLike, expect_task: str | None = None) -> DemoD
         raise DexteachError(f"cannot read demo file {path} (truncated or corrupt?): {exc}") from None
     return DemoDataset(episodes, meta["task"], meta.get("subtasks", ()), meta.get("config"),
                        meta.get("retargeter", ""), meta.get("git_commit", ""), meta.get("filter"),
-                       meta.get("obs_dim"), meta.get("action_dim"))
+                       meta.get("obs_dim"), meta.get("action_dim"), meta.get("task_config"))
 
 
 def export_minari(dataset: DemoDataset, dataset_id: str, description: str = "", author: str = "dexteach",

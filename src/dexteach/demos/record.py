@@ -54,6 +54,28 @@ class StateCodec:
         self.noise = task.cfg.obs_noise[1] > 0 or task.cfg.action_noise[1] > 0
         self.obs_dim, self.action_dim = task.obs_dim, task.action_dim
         self.size = self.flatten(task).size
+        self.physics_size = sum(int(np.prod(shape)) if shape else 1 for _, shape in self.fields)
+        self.episode_step_index = self.physics_size + self.action_dim  # where the episode clock sits
+
+    def from_env_state(self, state: dict[str, Any], row: int) -> np.ndarray:
+        """The flat state of env ``row`` of a batched ``get_state``-like dict of numpy arrays.
+
+        ``state``: ``physics.<field>`` (N, ...) arrays plus ``last_actions``, ``episode_step``, ``global_step``
+        and, for a task with noise, ``obs_noise`` / ``act_noise`` (the states file of a waiting run).
+        """
+        try:
+            parts = [np.asarray(state[f"physics.{k}"][row], np.float64).ravel() for k, _ in self.fields]
+            parts += [np.asarray(state["last_actions"][row], np.float64).ravel(),
+                      np.array([float(state["episode_step"][row]), float(np.asarray(state["global_step"]))])]
+            if self.noise:
+                parts += [np.asarray(state["obs_noise"][row], np.float64).ravel(),
+                          np.asarray(state["act_noise"][row], np.float64).ravel()]
+        except (KeyError, IndexError) as exc:
+            raise DexteachError(f"saved state lacks {exc} (not a state of this task?)") from None
+        vec = np.concatenate(parts)
+        if vec.size != self.size:
+            raise DexteachError(f"saved state has {vec.size} values, this task's state has {self.size}")
+        return vec
 
     def flatten(self, task, env: int = 0) -> np.ndarray:
         """(S,) float64 state of env ``env``."""
@@ -216,6 +238,7 @@ class StepResult:
     success: bool
     reached: bool
     tracking: np.ndarray  # (2,) bool: hand freshly tracked this step
+    goal: bool = False  # what is being recorded is done: success, or the reach predicate for a reach demo
 
 
 class Recorder:
@@ -234,25 +257,41 @@ class Recorder:
         self.calibration_rot = TRACKING_TO_SIM if calibration_rot is None else np.asarray(calibration_rot, float)
         self.max_steps = int(max_steps or task.max_episode_steps)
         self.builder: EpisodeBuilder | None = None
+        self.fixed_subtask: int | None = None
 
     # ---- episode lifecycle
-    def begin(self) -> np.ndarray:
-        """Reset the sim and the per-episode state; returns obs0."""
+    def begin(self, start_state: np.ndarray | None = None, subtask: int | None = None,
+              restart_clock: bool = True) -> np.ndarray:
+        """Reset the sim and the per-episode state; returns obs0.
+
+        ``start_state``: a flat state (`StateCodec`) to start from instead of the reset state (``restart_clock``
+        sets its episode step to 0, so the demo gets a whole episode). ``subtask``: record only that subtask:
+        every step gets its label and `StepResult.goal` reports that subtask's predicate (reach: the reach
+        predicate; any later one: the task's success).
+        """
         obs = self.task.reset()[0].numpy()
+        if start_state is not None:
+            vec = np.array(start_state, np.float64)
+            if restart_clock:
+                vec[self.codec.episode_step_index] = 0.0
+            self.codec.restore(self.task, vec)
+            obs = self.task.observation()[0].numpy()
+        self.fixed_subtask = subtask
         self.pd.reset()
         self.cal = Calibration(rot=self.calibration_rot.copy())
         self.targets = np.zeros((2, len(SIM_JOINTS)))  # joint targets held until a hand is first seen
         self.pd_target: list[tuple[np.ndarray, np.ndarray] | None] = [None, None]
         self._last_pose: list[HandPose | None] = [None, None]
-        self.subtask = 0
+        self.subtask = 0 if subtask is None else int(subtask)
         self.lost_steps = np.zeros(2, int)
         self.builder = EpisodeBuilder(obs, self.codec.flatten(self.task))
         self.t0 = time.monotonic()
         return obs
 
     def mark_next_subtask(self) -> None:
-        """The user says: the next subtask starts now."""
-        self.subtask = 1
+        """The user says: the next subtask starts now (ignored when recording one subtask)."""
+        if self.fixed_subtask is None:
+            self.subtask = 1
 
     def _hands(self, frame: HandFrame | None) -> tuple[HandFrame, np.ndarray]:
         """Per hand: the fresh pose, else the held copy of the last one (flagged); and (2,) fresh flags."""
@@ -298,14 +337,15 @@ class Recorder:
         done = bool(term[0] or trunc[0])
         next_obs = (info["final_obs"] if done else obs)[0].numpy()
         reached = bool(info["subtask_done"][0])
-        if reached:
+        if reached and self.fixed_subtask is None:
             self.subtask = 1
         success = bool(info["success"][0])
+        goal = reached if self.fixed_subtask == 0 else success
         self.builder.add_step(action, next_obs, float(rew[0]), bool(term[0]), bool(trunc[0]),
                               next_state=self.codec.flatten(self.task), action_raw=action, success=success,
                               subtask=self.subtask, hand_frame=stored, timestamp=len(self.builder) / RATE_HZ)
         return StepResult(next_obs, float(rew[0]), done or len(self.builder) >= self.max_steps, success, reached,
-                          fresh)
+                          fresh, goal)
 
     def finish(self, succeeded: bool | None = None, **attrs) -> Episode:
         """Close the episode (``succeeded`` default: success at any step)."""
@@ -322,17 +362,26 @@ class Recorder:
 
 def record_episode(recorder: Recorder, frames: FrameFn, *, seed: int | None = None, teacher: str = "",
                    source: str = "", realtime: bool = False, max_steps: int | None = None,
-                   on_step: Callable[[Recorder, StepResult], str | None] | None = None) -> Episode | None:
+                   on_step: Callable[[Recorder, StepResult], str | None] | None = None,
+                   start_state: np.ndarray | None = None, subtask: int | None = None,
+                   hold_steps: int | None = None) -> Episode | None:
     """Run one episode: ``frames(view, step)`` each step until done / ``max_steps`` / ``on_step`` says stop.
 
     ``on_step`` may return ``"stop"`` (end, keep), ``"discard"`` (end, drop: returns None) or ``"next"``
-    (mark the next subtask). ``realtime`` paces the loop at 60 Hz (live devices).
+    (mark the next subtask). ``realtime`` paces the loop at 60 Hz (live devices). ``start_state`` / ``subtask``:
+    see `Recorder.begin`. ``hold_steps``: end the episode this many steps after the goal first holds (success,
+    or reach for a reach demo), as a person stops once the task is done; None: never stop on the goal.
     """
-    recorder.begin()
+    recorder.begin(start_state, subtask)
     limit = int(max_steps or recorder.max_steps)
     period, next_tick = 1.0 / RATE_HZ, time.monotonic()
+    goal_step: int | None = None
     for step in range(limit):
         res = recorder.step(frames(recorder.view, step))
+        if res.goal and goal_step is None:
+            goal_step = step
+        if hold_steps is not None and goal_step is not None and step - goal_step >= hold_steps:
+            break
         cmd = on_step(recorder, res) if on_step else None
         if cmd == "next":
             recorder.mark_next_subtask()
@@ -347,13 +396,26 @@ def record_episode(recorder: Recorder, frames: FrameFn, *, seed: int | None = No
     return recorder.finish(seed=seed, teacher=teacher, source=source)
 
 
-def make_dataset(task, episodes: list[Episode], retargeter: Retargeter, config: dict | None = None,
+def make_dataset(task, episodes: list[Episode], retargeter: Retargeter, env_overrides: dict | None = None,
                  extra_config: dict | None = None) -> DemoDataset:
-    """Wrap episodes with the metadata every demo file carries (task, config, retargeter, git commit)."""
-    cfg = {"task_config": dict(config or {}), "rate_hz": RATE_HZ, "state_size": StateCodec(task).size,
+    """Wrap episodes with the metadata every demo file carries.
+
+    Task name, the full task configuration of ``task`` (``dataclasses.asdict``, so a run can tell which reward,
+    layout and noise the stored rewards and observations come from), the ``--env`` overrides, retargeter, git
+    commit and state size.
+    """
+    cfg = {"env_overrides": dict(env_overrides or {}), "rate_hz": RATE_HZ, "state_size": StateCodec(task).size,
            **(extra_config or {})}
     return DemoDataset(episodes, task.name, task.subtasks, cfg, retargeter.name,
-                       git_commit(Path(__file__).parent), obs_dim=task.obs_dim, action_dim=task.action_dim)
+                       git_commit(Path(__file__).parent), obs_dim=task.obs_dim, action_dim=task.action_dim,
+                       task_config=task_config_dict(task))
+
+
+def task_config_dict(task) -> dict:
+    """``dataclasses.asdict`` of a task's configuration (JSON-able: tuples become lists in the file)."""
+    import dataclasses
+
+    return dataclasses.asdict(task.cfg)
 
 
 def record_policy_episode(task, policy: Callable[[Any], Any], action_noise: float = 0.0, seed: int = 0,

@@ -48,7 +48,8 @@ def task_for(dataset: DemoDataset, seed: int | None = None):
 
     if dataset.task not in TASKS:
         raise DexteachError(f"demo file is for task {dataset.task!r}, which this build does not know")
-    cfg = dict((dataset.config or {}).get("task_config", {}))
+    # the full config stored since dexteach-demos files carry `task_config`; older files: the overrides only
+    cfg = dict(dataset.task_config or (dataset.config or {}).get("task_config", {}))
     task = make_vec(dataset.task, 1, seed=seed or 0, **cfg)
     if task.obs_dim != dataset.obs_dim:
         raise DexteachError(f"task {dataset.task} has obs_dim {task.obs_dim}, the demos {dataset.obs_dim}")

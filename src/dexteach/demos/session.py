@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 from dexteach.demos.episode import Episode
@@ -115,11 +116,18 @@ class SessionConfig:
     viewer: bool = True
     realtime: bool = True
     keep_failed: bool = True
+    hold_steps: int = 15  # with a subtask: steps recorded after its predicate first holds
 
 
 def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig, teacher: str = "",
-                   log=print) -> list[Episode]:
-    """Record up to ``session.episodes`` episodes from a live sampler with keys, prompt and viewer."""
+                   log=print, on_episode: Callable[[Episode], None] | None = None,
+                   start_states: list | None = None, subtask: int | None = None) -> list[Episode]:
+    """Record up to ``session.episodes`` episodes from a live sampler with keys, prompt and viewer.
+
+    ``on_episode`` runs on every kept episode as soon as it is finished (the CLI saves the file there, so Ctrl-C
+    loses no finished episode). ``start_states``: episode k starts from state k mod n (flat `StateCodec` states);
+    ``subtask``: record only that subtask (labels, and the end ``session.hold_steps`` steps after its predicate).
+    """
     rec = Recorder(task, retargeter, max_steps=session.max_steps)
     frames = sampler_frames(sampler)
     episodes: list[Episode] = []
@@ -146,14 +154,19 @@ def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig
                         return "stop"
                     return cmd if cmd in ("stop", "discard", "next") else None
 
+                start = start_states[len(episodes) % len(start_states)] if start_states else None
                 ep = record_episode(rec, frames, seed=task._seed, teacher=teacher, source=sampler.source.name,
-                                    realtime=session.realtime, max_steps=session.max_steps, on_step=on_step)
+                                    realtime=session.realtime, max_steps=session.max_steps, on_step=on_step,
+                                    start_state=start, subtask=subtask,
+                                    hold_steps=session.hold_steps if subtask is not None else None)
                 if ep is None:
                     log("episode discarded")
                 else:
                     ep.succeeded = ask_success(ep.succeeded, keys)
                     if ep.succeeded or session.keep_failed:
                         episodes.append(ep)
+                        if on_episode is not None:
+                            on_episode(ep)
                     log(f"episode {len(episodes)}: {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
                         f"success {ep.succeeded}, tracking lost {ep.extra['lost_steps']} steps")
                 if quit_now:

@@ -27,7 +27,7 @@ import torch
 from tqdm import tqdm
 
 from dexteach.errors import DexteachError
-from dexteach.rl import runio
+from dexteach.rl import runio, states
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import BehaviourCloning
 from dexteach.rl.config import TrainConfig, to_dict
@@ -165,6 +165,7 @@ class Trainer:
                     "missing_demos",
                     f"no demos for {what}: waiting; run `dexteach teach-cmd {where} add-demos PATH` or `... continue`",
                 )
+                states.show_teacher(self, subtask)  # a few current states + the command to record from them
                 self._flush_events()
                 self._wait(lambda: self._continue or self._arrays(self.demos, subtask) is not None)
                 data = self._arrays(self.demos, subtask)

@@ -95,6 +95,9 @@ class Teacher:
 
     task: str = ""
     num_strategies: int = 3
+    #: name prefixes of the phases where the manipulation starts (one per strategy); a teacher asked to
+    #: demonstrate "manipulation" from a reached state skips the phases before the first of them
+    manipulation_phases: tuple[str, ...] = ()
 
     def __init__(self, k: int = 0, seed: int = 0, noise_mm: float | None = None):
         self.k = int(k)
@@ -107,6 +110,7 @@ class Teacher:
         self._plan: list[Phase] | None = None
         self.finished = False
         self.budget_s: float | None = None  # the plan is squeezed into this many seconds (the episode limit)
+        self.start_subtask = 0  # >= 1: the hands start where the manipulation begins (skip the reach phases)
 
     # ---- what a task module provides
     def phases(self, view: SceneView) -> list[Phase]:
@@ -140,6 +144,24 @@ class Teacher:
         return [Phase("hesitate", float(self.rng.uniform(0.2, 0.6)), None, shake=0.006)] if self.rng.random() < p \
             else []
 
+    def skip_reach(self, plan: list[Phase], view: SceneView) -> list[Phase]:
+        """The plan from the last positioning phase before its first manipulation phase (all when none is named).
+
+        That one phase is kept (a short move when the hands already are in place: the reach predicate can hold
+        before the grip is set); its hand shape is held from the start, the hands being where the reach ended.
+        """
+        first = next((i for i, p in enumerate(plan) if p.name.startswith(self.manipulation_phases)), None) \
+            if self.manipulation_phases else None
+        if not first:
+            return plan
+        keep = max(i for i in range(first) if plan[i].goal is not None) if any(
+            p.goal is not None for p in plan[:first]) else first
+        plan = plan[keep:]
+        g = plan[0].goal(view) if plan[0].goal is not None else None
+        if g is not None:
+            self._fingers, self._yaw = np.array(g.fingers, float), np.array(g.yaw, float)
+        return plan
+
     # ---- the FrameFn protocol
     def __call__(self, view: SceneView, step: int) -> HandFrame | None:
         t = step / RATE_HZ
@@ -149,6 +171,8 @@ class Teacher:
             self._fingers = np.stack([OPEN, OPEN])
             self._yaw = np.zeros(2)
             self._plan = self.phases(view)
+            if self.start_subtask >= 1:
+                self._plan = self.skip_reach(self._plan, view)
             total = sum(p.duration for p in self._plan)
             if self.budget_s and total > self.budget_s:
                 for p in self._plan:

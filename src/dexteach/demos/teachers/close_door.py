@@ -22,6 +22,7 @@ class CloseDoorTeacher(Teacher):
     """See the module docstring."""
 
     task = "close_door"
+    manipulation_phases = ("one hand pushes first", "push closed")
 
     def palm_quat(self, side: str) -> np.ndarray:
         """Palms facing each other."""

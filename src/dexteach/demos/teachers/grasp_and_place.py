@@ -23,6 +23,7 @@ class GraspAndPlaceTeacher(Teacher):
     """See the module docstring."""
 
     task = "grasp_and_place"
+    manipulation_phases = ("rake cube over", "shove bucket over", "both push to the middle")
 
     def phases(self, view) -> list[Phase]:
         bucket, cube = (lambda: view.handle(0)), (lambda: view.handle(1))

@@ -32,6 +32,7 @@ class OpenScissorsTeacher(Teacher):
     """See the module docstring."""
 
     task = "open_scissors"
+    manipulation_phases = ("push the moving ring",)
 
     def phases(self, view) -> list[Phase]:
         hr, hl = (lambda: view.handle(0)), (lambda: view.handle(1))

@@ -26,6 +26,7 @@ class SwingCupTeacher(Teacher):
     """See the module docstring."""
 
     task = "swing_cup"
+    manipulation_phases = ("turn to",)
 
     def palm_quat(self, side: str) -> np.ndarray:
         """Palms facing each other."""
