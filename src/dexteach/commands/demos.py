@@ -233,11 +233,12 @@ class SynthCmd:
                     start = starts.states[i % len(starts.states)] if starts else None
                     ep = synth_episode(rec, make_teacher(self.task, i, seed), seed=seed, hold_steps=hold,
                                        start_state=start, subtask=subtask)
-                    if starts:
-                        ep.extra["start_state"] = starts.rows[i % len(starts.states)]
+                    if start is not None:
+                        ep.extra["start_state"] = start.label
                 writer.add(ep)
-                print(f"demo {i}: {ep.teacher} {ep.num_steps} steps, return {ep.rewards.sum():.1f}, "
-                      f"reach {'yes' if ep.subtask.any() else 'no'}, success {ep.succeeded}", flush=True)
+                per = ", ".join(f"{name} {int((ep.subtask == s).sum())}" for s, name in enumerate(task.subtasks))
+                print(f"demo {i}: {ep.teacher} {ep.num_steps} steps ({per}), return {ep.rewards.sum():.1f}, "
+                      f"success {ep.succeeded}", flush=True)
         except KeyboardInterrupt:
             print(f"interrupted: {len(writer)} finished demo(s) kept in {self.out}")
             raise

@@ -107,15 +107,20 @@ class StateCodec:
             out["act_noise"] = vec[i + self.obs_dim:i + self.obs_dim + self.action_dim].copy()
         return out
 
-    def restore(self, task, vec: np.ndarray) -> None:
-        """Write a flat state back into a 1-env task (through `BimanualTask.set_state`); the RNG is kept."""
+    def restore(self, task, vec: np.ndarray, obs: np.ndarray | None = None) -> None:
+        """Write a flat state back into a 1-env task (through `BimanualTask.set_state`); the RNG is kept.
+
+        ``obs``: the observation recorded with that state (its force entries come from the step that led there,
+        which a restore cannot recompute); without it the observation is recomputed from the state.
+        """
         import torch
 
         if task.num_envs != 1:
             raise DexteachError("state restore needs a 1-env task")
         s = self.unflatten(vec)
         f32 = lambda a: torch.as_tensor(a, dtype=torch.float32).view(1, -1)  # noqa: E731
-        task.set_state({
+        extra = {} if obs is None else {"obs": f32(obs)}
+        task.set_state({**extra,
             "physics": s["physics"],
             "episode_step": torch.tensor([s["episode_step"]], dtype=torch.long),
             "global_step": s["global_step"],
@@ -143,6 +148,18 @@ def pd_for_task(task, derivative_loop_gain: float = 0.5, rate_hz: float = RATE_H
     c.pos_scale = c.kd_pos * g_pos / derivative_loop_gain
     c.rot_scale = c.kd_rot * g_rot / derivative_loop_gain
     return c
+
+
+@dataclass
+class StartState:
+    """A state to start a demo from.
+
+    The flat `StateCodec` state, the observation recorded with it (if known) and where it came from.
+    """
+
+    state: np.ndarray
+    obs: np.ndarray | None = None
+    label: str = ""
 
 
 # ---- what a person watching the screen sees -------------------------------------------------------------------
@@ -260,7 +277,7 @@ class Recorder:
         self.fixed_subtask: int | None = None
 
     # ---- episode lifecycle
-    def begin(self, start_state: np.ndarray | None = None, subtask: int | None = None,
+    def begin(self, start_state: StartState | np.ndarray | None = None, subtask: int | None = None,
               restart_clock: bool = True) -> np.ndarray:
         """Reset the sim and the per-episode state; returns obs0.
 
@@ -271,10 +288,11 @@ class Recorder:
         """
         obs = self.task.reset()[0].numpy()
         if start_state is not None:
-            vec = np.array(start_state, np.float64)
+            start = start_state if isinstance(start_state, StartState) else StartState(np.asarray(start_state))
+            vec = np.array(start.state, np.float64)
             if restart_clock:
                 vec[self.codec.episode_step_index] = 0.0
-            self.codec.restore(self.task, vec)
+            self.codec.restore(self.task, vec, start.obs)
             obs = self.task.observation()[0].numpy()
         self.fixed_subtask = subtask
         self.pd.reset()
@@ -363,7 +381,7 @@ class Recorder:
 def record_episode(recorder: Recorder, frames: FrameFn, *, seed: int | None = None, teacher: str = "",
                    source: str = "", realtime: bool = False, max_steps: int | None = None,
                    on_step: Callable[[Recorder, StepResult], str | None] | None = None,
-                   start_state: np.ndarray | None = None, subtask: int | None = None,
+                   start_state: StartState | np.ndarray | None = None, subtask: int | None = None,
                    hold_steps: int | None = None) -> Episode | None:
     """Run one episode: ``frames(view, step)`` each step until done / ``max_steps`` / ``on_step`` says stop.
 

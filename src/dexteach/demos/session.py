@@ -125,7 +125,7 @@ def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig
     """Record up to ``session.episodes`` episodes from a live sampler with keys, prompt and viewer.
 
     ``on_episode`` runs on every kept episode as soon as it is finished (the CLI saves the file there, so Ctrl-C
-    loses no finished episode). ``start_states``: episode k starts from state k mod n (flat `StateCodec` states);
+    loses no finished episode). ``start_states``: episode k starts from state k mod n (`StartState`s);
     ``subtask``: record only that subtask (labels, and the end ``session.hold_steps`` steps after its predicate).
     """
     rec = Recorder(task, retargeter, max_steps=session.max_steps)
@@ -159,6 +159,8 @@ def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig
                                     realtime=session.realtime, max_steps=session.max_steps, on_step=on_step,
                                     start_state=start, subtask=subtask,
                                     hold_steps=session.hold_steps if subtask is not None else None)
+                if ep is not None and start is not None:
+                    ep.extra["start_state"] = start.label
                 if ep is None:
                     log("episode discarded")
                 else:

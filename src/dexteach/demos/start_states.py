@@ -6,8 +6,9 @@ SOURCE is one of
 - a states file ``*.npz`` written by a waiting run (`dexteach.rl.states`): one start state per saved env;
 - a run dir: its ``states/waiting_subtask<i>.npz`` for the requested subtask, else its newest states file.
 
-Every state comes back as the flat vector of `dexteach.demos.record.StateCodec` for the recording task; a state
-of another task, or of a differently built scene (other state size), is refused with one clear line.
+Every state comes back as a `dexteach.demos.record.StartState`: the flat `StateCodec` vector for the recording
+task plus the observation stored with it; a state of another task, or of a differently built scene (other state
+size), is refused with one clear line.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import json
 import os
 import re
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +29,11 @@ _DEMO_STEP = re.compile(r"^(?P<file>.+\.(hdf5|h5)):(?P<ep>-?\d+):(?P<step>-?\d+)
 
 @dataclass
 class StartStates:
-    """Flat start states, where they came from, and the task config recorded with them (if known)."""
+    """Start states, where they came from, and the task config recorded with them (if known)."""
 
-    states: list[np.ndarray]
+    states: list  # of StartState
     source: str
     task_config: dict | None = None
-    rows: list[str] = field(default_factory=list)  # a label per state (for the episode's extra)
 
 
 def load_start_states(source: str | os.PathLike, codec, task: str, subtask: int | None = None) -> StartStates:
@@ -64,7 +64,11 @@ def _from_demo(path: Path, ep: int, step: int, codec, task: str) -> StartStates:
     if states.shape[1] != codec.size:
         raise DexteachError(f"--from-state: {path} stores {states.shape[1]} state values per step, "
                             f"this task's state has {codec.size} (recorded with another scene?)")
-    return StartStates([states[step].copy()], f"{path}:{ep}:{step}", ds.task_config, [f"{path.name}:{ep}:{step}"])
+    from dexteach.demos.record import StartState
+
+    obs = _matching_obs(ds.episodes[ep].obs[step], codec)
+    start = StartState(states[step].copy(), obs, f"{path.name}:{ep}:{step}")
+    return StartStates([start], f"{path}:{ep}:{step}", ds.task_config)
 
 
 def _run_dir_states(run_dir: Path, subtask: int | None) -> Path:
@@ -89,13 +93,23 @@ def _from_npz(path: Path, codec, task: str) -> StartStates:
         raise DexteachError(f"--from-state: {path} holds states of task {saved_task!r}, not {task!r}")
     if "episode_step" not in data:
         raise DexteachError(f"--from-state: {path} has no per-env states")
+    from dexteach.demos.record import StartState
+
     n = int(np.asarray(data["episode_step"]).shape[0])
-    states = [codec.from_env_state(data, i) for i in range(n)]
+    obs = data.get("obs")
+    states = [StartState(codec.from_env_state(data, i), None if obs is None else _matching_obs(obs[i], codec),
+                         f"{path.name}:{i}") for i in range(n)]
     try:
         cfg = json.loads(str(data["task_config"])) if "task_config" in data else None
     except json.JSONDecodeError:
         cfg = None
-    return StartStates(states, str(path), cfg, [f"{path.name}:{i}" for i in range(n)])
+    return StartStates(states, str(path), cfg)
+
+
+def _matching_obs(obs: np.ndarray, codec) -> np.ndarray | None:
+    """The stored observation when it fits the recording task (another layout: recompute it from the state)."""
+    obs = np.asarray(obs, np.float32)
+    return obs.copy() if obs.shape == (codec.obs_dim,) else None
 
 
 def config_differences(stored: dict | None, current: dict) -> list[str]:
