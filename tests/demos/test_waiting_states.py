@@ -1,0 +1,89 @@
+"""The robot shows the teacher where it is stuck: a real IBC-RL run waiting for manipulation demos saves a few of
+its current states and says how to record from them; demos recorded from the run dir start in those states."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+
+from dexteach.cli import main
+from dexteach.demos import load_demos
+
+torch.set_num_threads(1)
+TASK = "open_scissors"
+
+
+def _events(run_dir) -> list[dict]:
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        out += rec.get("events", [rec] if "event" in rec else [])
+    return out
+
+
+def _poll(what, proc, timeout=240.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = what()
+        if got:
+            return got
+        assert proc.poll() is None, f"training ended early: {proc.communicate()[0]}"
+        time.sleep(0.2)
+    proc.kill()
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_waiting_run_saves_states_and_demos_start_there(tmp_path):
+    reach = tmp_path / "reach.hdf5"  # demos of the reach subtask only: the run must wait at manipulation
+    assert main(["demos", "synth", "--task", TASK, "--count", "2", "--subtask", "reach", "--out", str(reach)]) == 0
+    assert load_demos(reach).subtask_lengths(1).size == 0
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dexteach.cli", "train", "--task", TASK, "--method", "ibc-rl", "--demos", str(reach),
+         "--on-missing-demos", "wait", "--preset", "small", "--num-envs", "8", "--iterations", "20", "--out",
+         str(run), "--no-progress", "--no-tensorboard", "--cfg", "torch_threads=1", "bc.epochs=2"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _poll(lambda: any(e.get("event") == "bc" for e in _events(run)), proc)  # BC on reach: the run is live
+        assert main(["teach-cmd", str(run), "next-subtask"]) == 0  # -> manipulation, which has no demos
+        states = run / "states" / "waiting_subtask1.npz"
+        _poll(states.exists, proc)
+        with np.load(states, allow_pickle=False) as z:  # plain arrays only
+            data = {k: z[k] for k in z.files}
+        assert str(data["task"]) == TASK and str(data["subtask_name"]) == "manipulation"
+        assert json.loads(str(data["task_config"]))["reward"] == "thesis"
+        assert data["physics.qpos"].shape[0] == 4 and data["episode_step"].shape == (4,)
+        msg = _poll(lambda: [e["reason"] for e in _events(run) if e.get("event") == "waiting_states"], proc)[0]
+        assert f"dexteach demos record --task {TASK} --subtask manipulation --from-state {states}" in msg
+        assert f"dexteach teach-cmd {run} add-demos" in msg
+        # the teacher records from the run dir while the run waits: demo i starts in saved state i
+        out = tmp_path / "manip.hdf5"
+        assert main(["demos", "synth", "--task", TASK, "--subtask", "manipulation", "--from-state", str(run),
+                     "--count", "2", "--hold-steps", "0", "--out", str(out)]) == 0
+        from dexteach.demos.record import StateCodec
+        from dexteach.tasks import make_vec
+
+        codec = StateCodec(make_vec(TASK, 1))
+        keep = np.ones(codec.size, bool)
+        keep[codec.episode_step_index] = False
+        for i, ep in enumerate(load_demos(out).episodes):
+            assert np.array_equal(ep.states[0][keep], codec.from_env_state(data, i)[keep])
+            assert np.array_equal(ep.obs[0], data["obs"][i]) and (ep.subtask == 1).all()
+        assert main(["teach-cmd", str(run), "continue"]) == 0
+        _poll(lambda: any("continuing without BC" in e.get("reason", "") for e in _events(run)), proc)
+        text, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, text
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
