@@ -87,3 +87,41 @@ def test_waiting_run_saves_states_and_demos_start_there(tmp_path):
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
+
+
+def test_states_file_round_trip_with_noise(tmp_path):
+    """`rl.states.save_states` of a batched env with Table I noise -> `--from-state` states, value for value."""
+    import pytest
+
+    from dexteach.demos.record import StateCodec
+    from dexteach.demos.start_states import load_start_states
+    from dexteach.errors import DexteachError
+    from dexteach.rl.states import save_states
+    from dexteach.tasks import make_vec
+
+    env = make_vec("swing_cup", 3, preset="thesis", nthread=1)
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        env.step(torch.rand(3, env.action_dim, generator=g) * 2 - 1)
+    path = save_states(env, tmp_path / "s.npz", "swing_cup", 1, count=2)
+    codec = StateCodec(make_vec("swing_cup", 1, preset="thesis", nthread=1))
+    assert codec.noise  # the held noise is part of the state
+    starts = load_start_states(path, codec, "swing_cup")
+    assert len(starts.states) == 2 and starts.task_config["obs_noise"] == [0.0, 0.002]
+    for i, s in enumerate(starts.states):
+        assert np.array_equal(s.state, StateCodec(env).flatten(env, i))
+        assert np.array_equal(s.obs, env.observation()[i].numpy())
+    with pytest.raises(DexteachError, match="task 'swing_cup', not 'close_door'"):
+        load_start_states(path, codec, "close_door")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(DexteachError, match="cannot read states file"):
+        load_start_states(tmp_path / "junk.npz", codec, "swing_cup")
+    # recording without noise: the physics part is used, and the CLI is told which config keys differ
+    from dexteach.demos.record import task_config_dict
+    from dexteach.demos.start_states import config_differences
+
+    plain = make_vec("swing_cup", 1, nthread=1)
+    quiet = load_start_states(path, StateCodec(plain), "swing_cup").states[0].state
+    assert np.array_equal(quiet, starts.states[0].state[:quiet.size])
+    assert config_differences(starts.task_config, task_config_dict(plain)) == ["action_noise", "obs_noise"]
