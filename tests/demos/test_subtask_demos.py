@@ -21,7 +21,7 @@ def synth(*args: str) -> None:
     assert main(["demos", "synth", *args]) == 0
 
 
-def test_task_config_stored_with_env_overrides(tmp_path):
+def test_task_config_stored_with_env_overrides(tmp_path, capsys):
     out = tmp_path / "b.hdf5"
     synth("--task", "open_scissors", "--count", "1", "--env", "reward=bidexhands", "--hold-steps", "0", "--out",
           str(out))
@@ -31,6 +31,9 @@ def test_task_config_stored_with_env_overrides(tmp_path):
     assert meta["task_config"]["clip_obs"] == 5.0 and "obs_layout" in meta["task_config"]  # the full config
     ds = load_demos(out)
     assert ds.task_config["reward"] == "bidexhands" and ds.config["env_overrides"] == {"reward": "bidexhands"}
+    capsys.readouterr()
+    assert main(["demos", "info", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["task_config"]["reward"] == "bidexhands"
     assert ds.filtered().task_config == ds.task_config  # a filtered copy keeps it
     # the stored rewards are those of the bidexhands reward: a state replay under the stored config matches them
     from dexteach.demos.replay import replay_episode
@@ -48,6 +51,13 @@ def test_record_env_override_and_default_config(tmp_path):
     assert main(["demos", "record", "--task", "swing_cup", "--source", "scripted", "--max-steps", "8",
                  "--no-viewer", "--out", str(plain)]) == 0
     assert load_demos(plain).task_config["reward"] == "thesis"
+    # a live-source recording of one subtask from a demo step: labels and start state
+    part = tmp_path / "part.hdf5"
+    assert main(["demos", "record", "--task", "swing_cup", "--source", "scripted", "--max-steps", "6",
+                 "--no-viewer", "--subtask", "manipulation", "--from-state", f"{plain}:0:5", "--out", str(part)]) == 0
+    src, ep = load_demos(plain).episodes[0], load_demos(part).episodes[0]
+    assert (ep.subtask == 1).all() and ep.num_steps == 6 and ep.extra["start_state"] == "p.hdf5:0:5"
+    assert np.array_equal(ep.states[0][:100], src.states[5][:100]) and np.array_equal(ep.obs[0], src.obs[5])
 
 
 @pytest.mark.parametrize("argv", [

@@ -284,12 +284,14 @@ class InfoCmd:
                          "return": float(ep.rewards.sum()), "succeeded": ep.succeeded, "subtasks": sub,
                          "tracking_lost_steps": lost})
         meta = {"task": ds.task, "episodes": ds.num_episodes, "retargeter": ds.retargeter,
-                "filter": ds.filter_params, "git_commit": ds.git_commit}
+                "filter": ds.filter_params, "git_commit": ds.git_commit, "task_config": ds.task_config}
         if self.json:
             print(json.dumps({**meta, "per_episode": rows}, indent=2))
             return 0
+        tc = ds.task_config or {}
         print(f"{self.path}: {ds.task}, {ds.num_episodes} episodes, retargeter {ds.retargeter or '-'}, "
-              f"filter {ds.filter_params or 'none'}")
+              f"filter {ds.filter_params or 'none'}, reward {tc.get('reward', '?')}, obs layout "
+              f"{tc.get('obs_layout', '?')}")
         for r in rows:
             subs = "  ".join(f"{n}: {v['steps']} steps / {v['return']:.1f}" for n, v in r["subtasks"].items())
             print(f"  [{r['episode']}] {r['teacher'] or '-'}: {r['steps']} steps, return {r['return']:.1f}, "
