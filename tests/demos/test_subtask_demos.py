@@ -45,8 +45,9 @@ def test_task_config_stored_with_env_overrides(tmp_path, capsys):
 def test_record_env_override_and_default_config(tmp_path):
     out = tmp_path / "r.hdf5"
     assert main(["demos", "record", "--task", "swing_cup", "--source", "scripted", "--max-steps", "8",
-                 "--no-viewer", "--env", "reward=bidexhands", "--out", str(out)]) == 0
+                 "--no-viewer", "--env", "reward=bidexhands", "--retargeter", "thesis-literal", "--out", str(out)]) == 0
     assert load_demos(out).task_config["reward"] == "bidexhands"
+    assert load_demos(out).retargeter == "thesis-literal"  # the old WRJ1 reading stays reachable from the CLI
     plain = tmp_path / "p.hdf5"
     assert main(["demos", "record", "--task", "swing_cup", "--source", "scripted", "--max-steps", "8",
                  "--no-viewer", "--out", str(plain)]) == 0

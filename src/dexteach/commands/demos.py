@@ -91,8 +91,8 @@ class RecordCmd:
     """Output demo file (default demos/{task}__record__{time}.hdf5)."""
     episodes: int = 1
     """Episodes to record."""
-    retargeter: Literal["thesis", "signed"] = "thesis"
-    """Finger retargeter: Table A.1 (thesis) or signed angles."""
+    retargeter: Literal["thesis", "thesis-literal", "signed"] = "thesis"
+    """Finger retargeter: Table A.1 (thesis; thesis-literal: exactly as printed) or signed angles."""
     max_steps: int | None = None
     """Steps per episode (default the task's episode length; a replay source stops at its end)."""
     seed: int = 0
@@ -169,8 +169,8 @@ class SynthCmd:
     """Number of demonstrations (teacher k = 0..count-1: different strategies)."""
     seed: int = 0
     """Base seed (demo i uses seed * 1000 + i)."""
-    retargeter: Literal["thesis", "signed"] = "thesis"
-    """Finger retargeter used on the teachers' hand frames."""
+    retargeter: Literal["thesis", "thesis-literal", "signed"] = "thesis"
+    """Finger retargeter used on the teachers' hand frames (thesis, thesis-literal: as printed, or signed)."""
     expert: Path | None = None
     """A `dexteach train` run dir: record demos from its policy (mean actions) instead of the teachers."""
     action_noise: float = 0.0
