@@ -240,9 +240,10 @@ class DemoWriter:
         self.removed_tmp = clean_stale_tmp(self.path)
 
     def add(self, episode: Episode) -> Path:
-        """Append ``episode`` and save every episode so far."""
+        """Save every episode so far plus ``episode``; it counts as kept once the file holds it."""
+        path = save_demos(self.make([*self.episodes, episode]), self.path)
         self.episodes.append(episode)
-        return save_demos(self.make(self.episodes), self.path)
+        return path
 
     def __len__(self) -> int:
         return len(self.episodes)
