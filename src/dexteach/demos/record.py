@@ -51,7 +51,7 @@ class StateCodec:
     def __init__(self, task):
         phys = task.backend.get_state()
         self.fields = [(k, v.shape[1:]) for k, v in phys.items()]
-        self.noise = task.cfg.obs_noise[1] > 0 or task.cfg.action_noise[1] > 0
+        self.noise = task.cfg.noise_on("obs") or task.cfg.noise_on("action")
         self.obs_dim, self.action_dim = task.obs_dim, task.action_dim
         self.size = self.flatten(task).size
         self.physics_size = sum(int(np.prod(shape)) if shape else 1 for _, shape in self.fields)
