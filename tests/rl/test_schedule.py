@@ -85,6 +85,28 @@ def test_threshold_with_negative_rewards_interpolates_from_lowest_return(cfg_fac
     assert tr.plugins[0].thresholds(tr) == [pytest.approx(-10 + 0.5 * (-2.0 + 10))]
 
 
+def test_positive_human_return_uses_eq14_as_printed_even_with_negative_rewards(cfg_factory):
+    # L = -1 * 10 = -10; r_h = 20 from the demos: printed eq 14 gives 0.5 * 20 = 10, the generalised form
+    # would give -10 + 0.5 * (20 + 10) = 5
+    tr = _trainer(cfg_factory, weight=(0.5,))
+    tr.env.reward_range = (-1.0, 1.0)
+    assert tr.plugins[0].thresholds(tr) == [pytest.approx(10.0)]
+    tr.plugins[0].on_start(tr)
+    ev = next(e for e in tr.events if e["event"] == "thresholds")
+    assert ev["thresholds"] == [pytest.approx(10.0)] and ev["printed"] == [pytest.approx(10.0)]
+    assert ev["human_returns"] == [pytest.approx(20.0)] and ev["formula"] == ["w_p*r_h"]
+
+
+def test_threshold_event_logs_printed_and_used_when_they_differ(cfg_factory):
+    # r_h = -2 <= 0: printed 0.7 * -2 = -1.4 would be above r_h; used -10 + 0.7 * 8 = -4.4
+    tr = _trainer(cfg_factory, weight=(0.7,), human_returns=(-2.0,))
+    tr.env.reward_range = (-1.0, 0.0)
+    tr.plugins[0].on_start(tr)
+    ev = next(e for e in tr.events if e["event"] == "thresholds")
+    assert ev["printed"] == [pytest.approx(-1.4)] and ev["thresholds"] == [pytest.approx(-4.4)]
+    assert ev["formula"] == ["L+w_p*(r_h-L)"]
+
+
 def test_subtask_switch_on_constructed_history(cfg_factory):
     tr = _trainer(cfg_factory, thresholds=(7.0,))
     cur = tr.plugins[0]

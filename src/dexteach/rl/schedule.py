@@ -6,12 +6,13 @@ metrics) and ``state_dict``/``load_state_dict`` (saved in checkpoints). Plug-ins
 trainer's methods ``run_bc``, ``replay``, ``set_subtask`` and ``log_event``, so PPO's update has no schedule
 branches.
 
-Threshold of subtask i (eq 14, generalised to rewards that can be negative): ``r_thre^i = L + w_p^i * (r_h^i -
-L)`` with ``L = reward_range[0] * max_episode_steps``, the lowest possible episode return. With non-negative
-rewards (L = 0) this is exactly ``w_p^i * r_h^i``. ``r_h^i`` comes from `dexteach.rl.demos.human_return` (the
-demonstrators' return rate through subtask i, times the episode length) unless
-``CurriculumConfig.human_returns`` overrides it; ``CurriculumConfig.thresholds`` overrides r_thre itself. The
-last subtask has no threshold: it runs to the iteration budget.
+Threshold of subtask i (eq 14 as printed): ``r_thre^i = w_p^i * r_h^i`` whenever ``r_h^i > 0``. Only where
+``r_h^i <= 0`` does it fall back to ``L + w_p^i * (r_h^i - L)`` with ``L = reward_range[0] * max_episode_steps``
+(the lowest possible return): a negative r_h times w_p < 1 would lie *above* r_h, a target the teacher never
+reached. `threshold` returns both numbers; the ``thresholds`` event logs both. ``r_h^i`` comes from
+`dexteach.rl.demos.human_return` (the demonstrators' return rate through subtask i, times the episode length)
+unless ``CurriculumConfig.human_returns`` overrides it; ``CurriculumConfig.thresholds`` overrides r_thre itself.
+The last subtask has no threshold: it runs to the iteration budget.
 
 Stuck (eq 19): R_u holds the last M values of r_bar, one per iteration once R_e is full. When R_u is full and
 its oldest entry is its maximum (r_bar_max = r_bar_1: no increase within M iterations), the learner is stuck:
@@ -125,12 +126,15 @@ class SubtaskCurriculum(_Base):
 
     def __init__(self, cfg: CurriculumConfig, num_subtasks: int):
         self.cfg, self.num_subtasks = cfg, num_subtasks
-        self._cache: tuple[int, list[float]] | None = None
+        self._cache: tuple[int, list[dict[str, Any]]] | None = None
 
     def on_start(self, trainer: Trainer) -> None:
         """Start subtask 0 (which runs BC on D^0) and log the thresholds."""
-        thr = self.thresholds(trainer)
-        trainer.log_event("thresholds", "r_thre per subtask (last runs to the budget)", thresholds=thr)
+        parts = self.threshold_parts(trainer)
+        trainer.log_event("thresholds", "r_thre per subtask (last runs to the budget)",
+                          thresholds=[p["used"] for p in parts],
+                          printed=[p["printed"] for p in parts], human_returns=[p["r_h"] for p in parts],
+                          formula=[p["formula"] for p in parts])
         trainer.set_subtask(0, reason="start of learning")
 
     def on_subtask(self, trainer: Trainer, subtask: int) -> None:
@@ -148,26 +152,40 @@ class SubtaskCurriculum(_Base):
 
     def thresholds(self, trainer: Trainer) -> list[float]:
         """r_thre^i for i < n-1 (inf where neither demos nor an override define it)."""
+        return [p["used"] for p in self.threshold_parts(trainer)]
+
+    def threshold_parts(self, trainer: Trainer) -> list[dict[str, Any]]:
+        """Per subtask i < n-1: r_h, the printed eq 14 value w_p r_h, the value used and which formula gave it."""
         if self._cache is not None and self._cache[0] == trainer.demos_version:
             return self._cache[1]
         n, cfg = self.num_subtasks - 1, self.cfg
-        if cfg.thresholds is not None:
-            out = [float(cfg.thresholds[min(i, len(cfg.thresholds) - 1)]) for i in range(n)]
-        else:
-            env = trainer.env
-            low = float(env.reward_range[0]) * env.max_episode_steps
-            out = []
-            for i in range(n):
-                w = float(cfg.weight[min(i, len(cfg.weight) - 1)])
-                if cfg.human_returns is not None:
-                    r_h = float(cfg.human_returns[min(i, len(cfg.human_returns) - 1)])
-                elif trainer.demos is not None and trainer.demos.num_episodes:
-                    r_h = human_return(trainer.demos, i, env.max_episode_steps)
-                else:
-                    r_h = math.inf
-                out.append(low + w * (r_h - low))
+        env = trainer.env
+        low = float(env.reward_range[0]) * env.max_episode_steps
+        out = []
+        for i in range(n):
+            if cfg.thresholds is not None:
+                thr = float(cfg.thresholds[min(i, len(cfg.thresholds) - 1)])
+                out.append({"r_h": None, "printed": thr, "used": thr, "formula": "override"})
+                continue
+            w = float(cfg.weight[min(i, len(cfg.weight) - 1)])
+            if cfg.human_returns is not None:
+                r_h = float(cfg.human_returns[min(i, len(cfg.human_returns) - 1)])
+            elif trainer.demos is not None and trainer.demos.num_episodes:
+                r_h = human_return(trainer.demos, i, env.max_episode_steps)
+            else:  # no demos: no threshold, the subtask runs until a teacher moves on
+                out.append({"r_h": None, "printed": math.inf, "used": math.inf, "formula": "no demos"})
+                continue
+            used, formula = threshold(w, r_h, low)
+            out.append({"r_h": r_h, "printed": w * r_h, "used": used, "formula": formula})
         self._cache = (trainer.demos_version, out)
         return out
+
+
+def threshold(weight: float, r_h: float, lowest_return: float) -> tuple[float, str]:
+    """Eq 14: (r_thre, formula). ``w_p r_h`` when r_h > 0 (as printed), else ``L + w_p (r_h - L)``."""
+    if r_h > 0:
+        return weight * r_h, "w_p*r_h"
+    return lowest_return + weight * (r_h - lowest_return), "L+w_p*(r_h-L)"
 
 
 def default_plugins(method: str, curriculum: CurriculumConfig, stuck: StuckConfig, num_subtasks: int) -> list:
