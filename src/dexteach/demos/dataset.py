@@ -15,6 +15,7 @@ Subtask splits never copy data: `subtask_segments` returns contiguous step range
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import subprocess
@@ -123,8 +124,13 @@ class DemoDataset:
     def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(obs float32 [M, obs_dim], actions float32 [M, action_dim]) over the steps of ``subtask`` (None = all).
 
-        ``obs`` is the observation the action was taken in (obs[:-1] rows); ``filtered=False`` gives actions_raw.
+        ``obs`` is the observation the action was taken in (obs[:-1] rows). ``filtered=True``: the actions after
+        the dataset's filter step (`filtered`; its parameters are ``filter_params``), and a `DexteachError` when
+        no filter ever ran, so raw actions are never handed out as filtered ones. ``filtered=False``: actions_raw.
         """
+        if filtered and self.filter_params is None:
+            raise DexteachError("these demos were never filtered (eq 15-16): use dataset.filtered(FilterConfig(...)) "
+                                "or `dexteach demos filter`, or ask for filtered=False (raw actions)")
         segs = self.subtask_segments(subtask)
         if not segs:
             return np.zeros((0, self.obs_dim), np.float32), np.zeros((0, self.action_dim), np.float32)
@@ -132,6 +138,26 @@ class DemoDataset:
         src = "actions" if filtered else "actions_raw"
         act = np.concatenate([getattr(s.episode, src)[s.start:s.stop] for s in segs]).astype(np.float32, copy=False)
         return obs, act
+
+    def changed_share(self) -> float:
+        """Share of action components (over all steps) where ``actions`` differs from ``actions_raw``."""
+        n = sum(ep.actions.size for ep in self.episodes)
+        return float(sum(int((ep.actions != ep.actions_raw).sum()) for ep in self.episodes) / n) if n else 0.0
+
+    def select(self, indices: list[int]) -> DemoDataset:
+        """A dataset of the episodes at ``indices`` (in that order; arrays shared); bad indices raise one line."""
+        for i in indices:
+            if not 0 <= i < self.num_episodes:
+                raise DexteachError(f"episode index {i} out of range: the demos have {self.num_episodes} "
+                                    f"episode(s) (0..{self.num_episodes - 1})")
+        return self._replace(episodes=[self.episodes[i] for i in indices])
+
+    def _replace(self, **changes) -> DemoDataset:
+        # a shallow copy keeps every metadata attribute, including ones added after this method was written
+        new = copy.copy(self)
+        for k, v in changes.items():
+            setattr(new, k, v)
+        return new
 
     def _with_subtask(self, subtask: int) -> list[tuple[Episode, np.ndarray]]:
         return [(ep, m) for ep, m in zip(self.episodes, self.subtask_masks(subtask), strict=True) if m.any()]
@@ -145,11 +171,13 @@ class DemoDataset:
         return np.array([int(m.sum()) for _, m in self._with_subtask(subtask)], dtype=int)
 
     def filtered(self, config: FilterConfig | None = None) -> DemoDataset:
-        """A new dataset whose ``actions`` are eq 15-16 applied to ``actions_raw`` (raw arrays are shared)."""
+        """A new dataset whose ``actions`` are eq 15-16 applied to ``actions_raw`` (raw arrays are shared).
+
+        Always starts from ``actions_raw``, so filtering twice with other parameters does not compound.
+        """
         config = config or FilterConfig()
         eps = [ep.with_actions(filter_actions(ep.actions_raw, config, ep.obs)) for ep in self.episodes]
-        return DemoDataset(eps, self.task, self.subtasks, self.config, self.retargeter, self.git_commit,
-                           config.to_dict(), self.obs_dim, self.action_dim)
+        return self._replace(episodes=eps, filter_params=config.to_dict())
 
 
 def _write(f, dataset: DemoDataset) -> None:

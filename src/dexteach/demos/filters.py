@@ -10,11 +10,15 @@ mixes units (positions, scaled velocities, forces x 10), so Euclidean state dist
 channels, and it also contains the previous actions, which leaks the very noise being filtered into the
 neighbourhood; within one 60 Hz demonstration the nearest states are the temporally adjacent ones anyway. Time
 windows are deterministic, cost O(T k) and need no observation scaling.
+
+``method="none"`` is the explicit choice not to filter (``dexteach train --filter none``): the "filtered" actions
+are then a copy of the raw ones, and the dataset records that choice instead of looking never-filtered.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -23,13 +27,20 @@ from dexteach.errors import DexteachError, check_choice
 
 @dataclass
 class FilterConfig:
-    """Parameters of eq 15-16; ``dims`` restricts both filters to these action indices (None = all)."""
+    """Parameters of eq 15-16 (Algorithm 1 line 5); the thesis gives no values, these are our defaults."""
 
     a_threshold: float = 0.02
+    """Eq 15: action components with |a| below this become 0."""
     epsilon: float = 0.1
+    """Eq 16: components at least this far from their neighbours' mean are replaced by that mean."""
     k: int = 6
-    neighbourhood: str = "time"
+    """Eq 16: number of neighbours."""
+    neighbourhood: Literal["time", "state"] = "time"
+    """Eq 16 neighbours: the k steps nearest in time, or the k nearest observations."""
     dims: tuple[int, ...] | None = None
+    """Restrict both filters to these action indices (None = all)."""
+    method: Literal["thesis", "none"] = "thesis"
+    """'thesis': eq 15 then eq 16; 'none': keep the raw actions (a recorded choice, not a missing step)."""
 
     def to_dict(self) -> dict:
         """Plain dict (stored in the dataset metadata)."""
@@ -81,9 +92,12 @@ def knn_replace(actions: np.ndarray, neighbours: np.ndarray, epsilon: float) -> 
 
 def filter_actions(actions: np.ndarray, config: FilterConfig, obs: np.ndarray | None = None) -> np.ndarray:
     """Eq 15 then eq 16 on one episode's actions (T, A); ``obs`` (>= T rows) is needed for "state"."""
+    check_choice("filter method", config.method, ("thesis", "none"))
     check_choice("filter neighbourhood", config.neighbourhood, ("time", "state"))
     if config.k < 1 or config.epsilon < 0 or config.a_threshold < 0:
         raise DexteachError("filter needs k >= 1, epsilon >= 0 and a_threshold >= 0")
+    if config.method == "none":
+        return np.array(actions, copy=True)
     a = np.asarray(actions, dtype=float)
     n = a.shape[0]
     dims = np.arange(a.shape[1]) if config.dims is None else np.asarray(config.dims, int)

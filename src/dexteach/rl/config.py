@@ -20,6 +20,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dexteach.demos.filters import FilterConfig
+
 Method = Literal["ppo", "warm-start", "ibc-rl"]
 
 
@@ -186,6 +188,8 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     stuck: StuckConfig = field(default_factory=StuckConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    """Algorithm 1 line 5: eq 15-16 on every loaded demo before BC (``method='none'`` keeps raw actions)."""
 
 
 def thesis() -> TrainConfig:

@@ -4,8 +4,12 @@
 `ArrayDemos` implements it from per-step arrays (obs, actions, subtask, episode, reward) and is what the
 ``.npz`` loader returns. The npz format: arrays ``obs`` (M, obs_dim) float32, ``actions`` (M, action_dim)
 float32, ``subtask`` (M,) int (subtask index of each step), ``episode`` (M,) int (demo id of each step),
-optional ``reward`` (M,) float and optional scalars/arrays ``task`` (str) and ``subtasks`` (str names). The
-``filtered`` flag of `ArrayDemos.arrays` is accepted and ignored (npz files hold one version of the actions).
+optional ``reward`` (M,) float and optional scalars/arrays ``task`` (str) and ``subtasks`` (str names).
+
+`ArrayDemos` holds the actions it is given (``actions_raw``); `ArrayDemos.filtered` applies eq 15-16 per demo,
+like ``DemoDataset.filtered``. Its ``arrays(filtered=True)`` gives the filtered actions once a filter ran and
+otherwise the given ones: in-memory arrays are the caller's prepared data. Recorded files (``DemoDataset``) are
+strict and raise instead. `load_demo_source` takes ``PATH`` or ``PATH:0,2,5`` (`dexteach.demos.selector`).
 """
 
 from __future__ import annotations
@@ -47,9 +51,14 @@ class ArrayDemos:
         reward: np.ndarray | None = None,
         task: str = "",
         subtasks: tuple[str, ...] = (),
+        filtered_actions: np.ndarray | None = None,
+        filter_params: dict | None = None,
     ):
         self.obs = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
-        self.actions = np.asarray(actions, dtype=np.float32).reshape(len(actions), -1)
+        self.actions_raw = np.asarray(actions, dtype=np.float32).reshape(len(actions), -1)
+        self.actions = self.actions_raw if filtered_actions is None else np.asarray(
+            filtered_actions, dtype=np.float32).reshape(self.actions_raw.shape)
+        self.filter_params = filter_params
         self.subtask = np.asarray(subtask, dtype=np.int64).reshape(-1)
         self.episode = np.asarray(episode, dtype=np.int64).reshape(-1)
         self.reward = None if reward is None else np.asarray(reward, dtype=np.float64).reshape(-1)
@@ -64,11 +73,45 @@ class ArrayDemos:
         self.num_episodes = len(self._episodes)
 
     def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(obs, actions) of every step, or of the steps labelled `subtask`."""
+        """(obs, actions) of every step, or of the steps labelled `subtask`; filtered=False: the given actions."""
+        act = self.actions if filtered else self.actions_raw
         if subtask is None:
-            return self.obs, self.actions
+            return self.obs, act
         m = self.subtask == subtask
-        return self.obs[m], self.actions[m]
+        return self.obs[m], act[m]
+
+    def _rebuild(self, rows: np.ndarray | slice, filtered_actions: np.ndarray | None, filter_params: dict | None,
+                 episode: np.ndarray | None = None) -> ArrayDemos:
+        return ArrayDemos(self.obs[rows], self.actions_raw[rows], self.subtask[rows],
+                          self.episode[rows] if episode is None else episode,
+                          None if self.reward is None else self.reward[rows], self.task, self.subtasks,
+                          None if filtered_actions is None else filtered_actions[rows], filter_params)
+
+    def filtered(self, config) -> ArrayDemos:
+        """Eq 15-16 on each demo's given actions, in step order (``config``: a ``dexteach.demos.FilterConfig``)."""
+        from dexteach.demos.filters import filter_actions
+
+        out = np.array(self.actions_raw, copy=True)
+        for e in self._episodes:
+            rows = np.flatnonzero(self.episode == e)
+            out[rows] = filter_actions(self.actions_raw[rows], config, self.obs[rows])
+        return self._rebuild(slice(None), out, config.to_dict())
+
+    def select(self, indices: list[int]) -> ArrayDemos:
+        """The demos at positions ``indices`` of the sorted demo ids, renumbered 0..len-1 in that order."""
+        for i in indices:
+            if not 0 <= i < self.num_episodes:
+                raise DexteachError(f"episode index {i} out of range: the demos have {self.num_episodes} "
+                                    f"episode(s) (0..{self.num_episodes - 1})")
+        parts = [np.flatnonzero(self.episode == self._episodes[i]) for i in indices]
+        rows = np.concatenate(parts)
+        new_ids = np.concatenate([np.full(len(p), j) for j, p in enumerate(parts)])
+        filt = None if self.filter_params is None else self.actions
+        return self._rebuild(rows, filt, self.filter_params, episode=new_ids)
+
+    def changed_share(self) -> float:
+        """Share of action components where the filtered actions differ from the given ones."""
+        return float(np.mean(self.actions != self.actions_raw)) if self.actions.size else 0.0
 
     def _per_episode(self, subtask: int, values: np.ndarray) -> np.ndarray:
         m = self.subtask == subtask
@@ -141,16 +184,23 @@ def load_npz(path: str | Path) -> ArrayDemos:
         )
 
 
-def load_demo_source(path: str | Path) -> DemoData:
-    """Load demos from a ``.npz`` (this module) or anything ``dexteach.demos.load_demos`` reads."""
-    p = Path(path)
+def load_demo_source(spec: str | Path) -> DemoData:
+    """Load demos from a ``.npz`` (this module) or anything ``dexteach.demos.load_demos`` reads.
+
+    ``spec`` is a path, or ``PATH:0`` / ``PATH:0,2,5`` to keep only those episodes (in that order).
+    """
+    from dexteach.demos.selector import parse_demo_spec  # the demos package is imported lazily here
+
+    p, indices = parse_demo_spec(spec)
     if not p.exists():
         raise DexteachError(f"demos not found: {p}")
     if p.suffix == ".npz":
-        return load_npz(p)
-    from dexteach.demos import load_demos  # imported lazily: the demos package is optional here
+        data: DemoData = load_npz(p)
+    else:
+        from dexteach.demos import load_demos
 
-    return load_demos(p)
+        data = load_demos(p)
+    return data if indices is None else data.select(indices)
 
 
 def validate_demos(demos: DemoData, task: str, obs_dim: int, action_dim: int, subtasks: tuple[str, ...]) -> None:
