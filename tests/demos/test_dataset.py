@@ -122,3 +122,28 @@ def test_export_minari_loads(tmp_path, monkeypatch, episode_factory):
     main = tmp_path / "minari" / "dexteach" / "swing_cup" / "test-v0" / "data" / "main_data.hdf5"
     assert json.loads(h5py.File(main).attrs["dexteach"])["task"] == "swing_cup"
     assert load_demos(main).num_episodes == 2
+
+
+def test_filtered_true_on_never_filtered_demos_raises(episode_factory):
+    ds = DemoDataset([episode_factory(seed=0), episode_factory(seed=1)], "swing_cup", ("reach", "swing"))
+    with pytest.raises(DexteachError, match="never filtered"):
+        ds.arrays()
+    raw = ds.arrays(filtered=False)[1]
+    assert np.array_equal(raw[:20], ds.episodes[0].actions_raw)
+    f = ds.filtered(FilterConfig())
+    assert f.filter_params["method"] == "thesis" and not np.array_equal(f.arrays()[1], raw)
+    assert 0.0 < f.changed_share() < 1.0
+    none = ds.filtered(FilterConfig(method="none"))  # the explicit choice not to filter is recorded
+    assert none.filter_params["method"] == "none" and none.changed_share() == 0.0
+    assert np.array_equal(none.arrays()[1], raw)
+    twice = f.filtered(FilterConfig(epsilon=0.5))  # always from actions_raw: filters do not compound
+    assert np.array_equal(twice.arrays()[1], ds.filtered(FilterConfig(epsilon=0.5)).arrays()[1])
+
+
+def test_select_episodes_in_order_and_bad_index(episode_factory):
+    ds = make_dataset(episode_factory)
+    sub = ds.select([2, 0])
+    assert sub.num_episodes == 2 and sub.episodes[0] is ds.episodes[2] and sub.episodes[1] is ds.episodes[0]
+    assert sub.filter_params == ds.filter_params and sub.task == ds.task
+    with pytest.raises(DexteachError, match=r"episode index 3 out of range: the demos have 3 episode\(s\) \(0..2\)"):
+        ds.select([0, 3])

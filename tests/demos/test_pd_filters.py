@@ -90,3 +90,11 @@ def test_filter_actions_pipeline_dims_and_state_neighbourhood():
         filter_actions(acts, FilterConfig(neighbourhood="state"))
     with pytest.raises(DexteachError):
         filter_actions(acts, FilterConfig(neighbourhood="space"))
+
+
+def test_filter_method_none_returns_a_copy_of_the_raw_actions():
+    acts = np.array([[0.01, 0.5], [0.9, -0.005], [0.2, 0.3]])
+    out = filter_actions(acts, FilterConfig(method="none"))
+    assert np.array_equal(out, acts) and out is not acts
+    with pytest.raises(DexteachError, match="filter method"):
+        filter_actions(acts, FilterConfig(method="median"))

@@ -70,3 +70,55 @@ def torch_zeros(*shape):
     import torch
 
     return torch.zeros(*shape)
+
+
+def _two_interleaved_demos():
+    # rows alternate between demo 0 and demo 1 (as toy_demos writes them); one action component
+    a0, a1 = [0.01, 0.5, 0.5, 0.5], [0.3, 0.3, 0.3, 0.3]
+    act = np.array([[x] for pair in zip(a0, a1, strict=True) for x in pair])
+    ep = np.tile([0, 1], 4)
+    return ArrayDemos(np.arange(8)[:, None] * np.ones((8, 3)), act, np.zeros(8), ep, np.ones(8), task="toy")
+
+
+def test_array_demos_filter_each_demo_in_step_order():
+    from dexteach.demos.filters import FilterConfig
+
+    d = _two_interleaved_demos()
+    f = d.filtered(FilterConfig(a_threshold=0.02, epsilon=0.1, k=2))
+    # demo 0: eq 15 -> [0, .5, .5, .5]; eq 16 (2 time neighbours, means of the eq-15 output):
+    # t0 mean(.5,.5)=.5 -> .5; t1 mean(0,.5)=.25 -> .25; t2, t3 mean .5 -> kept. Demo 1 is constant: unchanged.
+    np.testing.assert_allclose(f.arrays()[1][0::2, 0], [0.5, 0.25, 0.5, 0.5])
+    np.testing.assert_allclose(f.arrays()[1][1::2, 0], [0.3] * 4)
+    np.testing.assert_array_equal(f.arrays(filtered=False)[1], d.actions_raw)
+    assert f.filter_params["k"] == 2 and f.changed_share() == pytest.approx(2 / 8)  # demo 0 steps 0 and 1
+
+
+def test_selector_picks_episodes_of_npz_and_hdf5_names(tmp_path):
+    d = toy_demos(4, max_episode_steps=5)
+    save_npz(tmp_path / "d.npz", d)
+    sub = load_demo_source(f"{tmp_path / 'd.npz'}:3,1")
+    assert sub.num_episodes == 2 and len(sub.arrays()[0]) == 10
+    want = d.arrays()[0][d.episode == 3]
+    np.testing.assert_array_equal(sub.arrays()[0][sub.episode == 0], want)  # renumbered in the given order
+    np.testing.assert_allclose(sub.subtask_returns(0), d.subtask_returns(0)[[3, 1]])
+    assert load_demo_source(f"{tmp_path / 'd.npz'}:0").num_episodes == 1
+    odd = tmp_path / "run:7.npz"  # a real file whose name contains ':' is that file
+    save_npz(odd, d)
+    assert load_demo_source(odd).num_episodes == 4
+
+
+@pytest.mark.parametrize(
+    "suffix, msg",
+    [
+        (":4", r"episode index 4 out of range: the demos have 4 episode\(s\) \(0..3\)"),
+        (":1-2", "bad episode selector '1-2'"),
+        (":0,,1", "bad episode selector"),
+        (":1,1", "repeats an index"),
+        (":x", "demos not found"),
+    ],
+)
+def test_selector_errors_are_one_line(tmp_path, suffix, msg):
+    save_npz(tmp_path / "d.npz", toy_demos(4, max_episode_steps=5))
+    with pytest.raises(DexteachError, match=msg) as err:
+        load_demo_source(f"{tmp_path / 'd.npz'}{suffix}")
+    assert "\n" not in str(err.value)

@@ -59,7 +59,7 @@ class QuickstartCmd:
                    "--out", str(demos)])
         train = ["train", "--task", self.task, "--method", "ibc-rl", "--demos", str(demos), "--preset", "small",
                  "--iterations", str(self.iterations), "--num-envs", str(self.num_envs), "--seed", str(self.seed),
-                 "--on-missing-demos", "continue", "--out", str(run_dir)]
+                 "--on-missing-demos", "continue", "--filter", "thesis", "--out", str(run_dir)]
         if (run_dir / "checkpoint.pt").is_file():
             train = ["train", "--resume", str(run_dir), "--iterations", str(self.iterations)]
         if not self.progress:

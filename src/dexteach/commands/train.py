@@ -8,6 +8,7 @@ task goes through ``dexteach.make_vec`` (imported lazily). A run dir holds confi
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +52,45 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
         setattr(obj, path[-1], tuple(value) if isinstance(value, list) else value)
 
 
+def load_run_demos(spec: str, cfg: Any, where: str) -> tuple[Any, dict[str, Any]]:
+    """Demos as the run uses them (Algorithm 1 lines 3-5), plus what the ``demos`` event reports.
+
+    Load ``spec`` (``PATH`` or ``PATH:0,2,5``); for a simulator task, rescore them under the run's task config
+    when its reward, layout or other scoring fields differ from the recording's (`dexteach.demos.rescore`); then
+    filter them with ``cfg.filter`` (eq 15-16; ``method='none'`` keeps the raw actions, recorded as such).
+    """
+    from dexteach.rl.demos import load_demo_source
+
+    demos = load_demo_source(spec)
+    info: dict[str, Any] = {"source": str(spec), "episodes": demos.num_episodes}
+    if cfg.task != "toy":
+        import dataclasses
+
+        from dexteach.demos import DemoDataset
+        from dexteach.demos import rescore as rs
+        from dexteach.demos.selector import parse_demo_spec
+
+        run_cfg = rs.run_task_config(cfg.task, cfg.env_kwargs)
+        if isinstance(demos, DemoDataset):
+            recorded, note = rs.recorded_task_config(demos, parse_demo_spec(spec)[0])
+            if note:
+                print(f"dexteach train: note: {where}: {note}", file=sys.stderr)
+            rs.check_same_physics(recorded, run_cfg, where)
+            changed = rs.scoring_differs(recorded, run_cfg)
+            if changed:
+                demos = rs.rescore(demos, run_cfg, where)
+            info |= {"rescored": changed, "task_config_note": note}
+        else:  # npz: no states; fine only where the run scores as the task's defaults do
+            changed = rs.scoring_differs(dataclasses.asdict(type(run_cfg)()), run_cfg)
+            if changed:
+                raise DexteachError(f"{where} holds no simulator states (npz), so it cannot be rescored for this "
+                                    f"run's {', '.join(changed)}; use a recorded demo file")
+    demos = demos.filtered(cfg.filter)
+    info |= {"pairs": int(len(demos.arrays()[0])), "filter": cfg.filter.to_dict(),
+             "changed_share": round(demos.changed_share(), 6)}
+    return demos, info
+
+
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
     from dexteach.rl.config import TrainConfig, from_dict
 
@@ -83,6 +123,9 @@ class TrainCmd:
     """Parallel envs (preset default)."""
     device: str | None = None
     """Torch device (default cpu)."""
+    filter: Literal["thesis", "none"] | None = None
+    """Filter the demos before BC (Algorithm 1 line 5, eq 15-16): 'thesis' (default) or 'none' (raw actions).
+    Parameters: --cfg filter.a_threshold=0.02 filter.epsilon=0.1 filter.k=6 filter.neighbourhood=time."""
     on_missing_demos: Literal["wait", "continue"] | None = None
     """When a subtask has no demos: wait for teach-cmd, or continue without BC (default wait)."""
     out: Path | None = None
@@ -118,6 +161,8 @@ class TrainCmd:
                 setattr(cfg, name, getattr(self, name))
         if self.on_missing_demos is not None:
             cfg.curriculum.on_missing_demos = self.on_missing_demos
+        if self.filter is not None:
+            cfg.filter.method = self.filter
         if self.task != "toy":  # simulator tasks: Table I noise with the thesis preset, backend, overrides
             from dexteach.commands.sim import _parse_config
 
@@ -135,17 +180,23 @@ class TrainCmd:
 
     def run(self) -> int:
         """Build env, demos and trainer; train; return 0."""
-        from dexteach.rl.demos import load_demo_source
         from dexteach.rl.runio import CHECKPOINT, atomic_write_text
         from dexteach.rl.trainer import Trainer
 
         cfg, run, out = self._config()
-        demos = None if not run.get("demos") else load_demo_source(run["demos"])
-        replay = None if not run.get("replay_demos") else load_demo_source(run["replay_demos"])
-        if cfg.method == "ppo":
-            demos = replay = None
+        loaded = {}
+        if cfg.method != "ppo":
+            for key in ("demos", "replay_demos"):
+                if run.get(key):
+                    loaded[key] = load_run_demos(run[key], cfg, f"--{key.replace('_', '-')} {run[key]}")
+        demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
         env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
         trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out)
+        for key, (_, info) in loaded.items():
+            trainer.log_event("demos", f"{key}: {info['episodes']} demo(s), {info['pairs']} pairs, filter "
+                              f"{cfg.filter.method} ({info['changed_share']:.1%} of action components changed)"
+                              + (f", rescored for {', '.join(info['rescored'])}" if info.get("rescored") else ""),
+                              which=key, **info)
         if self.resume is not None:
             ckpt = out / CHECKPOINT
             if not ckpt.is_file():
@@ -269,7 +320,9 @@ class TeachCmd:
         """Write the command file atomically; print where."""
         from dexteach.rl.control import send_command
 
-        if self.command == "add-demos" and (self.path is None or not self.path.exists()):
+        from dexteach.demos.selector import spec_exists
+
+        if self.command == "add-demos" and (self.path is None or not spec_exists(self.path)):
             raise DexteachError(f"add-demos needs an existing demo file, got {self.path}")
         written = send_command(self.run_dir, self.command, None if self.path is None else str(self.path))
         print(f"sent {self.command} -> {written}")
