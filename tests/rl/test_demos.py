@@ -1,9 +1,11 @@
+import json
+
 import numpy as np
 import pytest
 
 from dexteach.errors import DexteachError
 from dexteach.rl import ToyVecEnv, Trainer, load_demo_source, save_npz, toy_demos
-from dexteach.rl.demos import ArrayDemos, ConcatDemos
+from dexteach.rl.demos import ArrayDemos, ConcatDemos, human_return
 
 
 def test_npz_round_trip(tmp_path):
@@ -122,3 +124,84 @@ def test_selector_errors_are_one_line(tmp_path, suffix, msg):
     with pytest.raises(DexteachError, match=msg) as err:
         load_demo_source(f"{tmp_path / 'd.npz'}{suffix}")
     assert "\n" not in str(err.value)
+
+
+def _events(run):
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    return {e["event"]: e for x in lines for e in x.get("events", [])}
+
+
+@pytest.fixture(scope="module")
+def cup_demo(tmp_path_factory):
+    """Two short noisy swing_cup demos recorded under the default (thesis-reward) config."""
+    import torch
+
+    from dexteach import make_vec
+    from dexteach.demos import save_demos
+    from dexteach.demos.record import make_dataset, record_policy_episode
+    from dexteach.demos.retarget import make_retargeter
+
+    task = make_vec("swing_cup", 1)
+    eps = [record_policy_episode(task, lambda o: torch.zeros(1, 52), action_noise=0.4, seed=s, max_steps=12)
+           for s in (1, 2)]
+    path = tmp_path_factory.mktemp("cup") / "cup.hdf5"
+    return save_demos(make_dataset(task, eps, make_retargeter("thesis")), path)
+
+
+def _cli(*args):
+    import os
+    import subprocess
+    import sys
+
+    code = "import sys; from dexteach.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=600)
+
+
+def test_train_cli_rescores_filters_and_logs_the_demos(tmp_path, cup_demo):
+    from dexteach.demos import load_demos
+    from dexteach.demos.rescore import rescore, run_task_config
+    from dexteach.rl.config import to_dict
+
+    run = tmp_path / "run"
+    res = _cli("train", "--task", "swing_cup", "--demos", f"{cup_demo}:1", "--preset", "small", "--num-envs", 4,
+               "--iterations", 1, "--env", "reward=bidexhands", "--cfg", "torch_threads=1", "--no-progress",
+               "--no-tensorboard", "--on-missing-demos", "continue", "--out", run)
+    assert res.returncode == 0, res.stderr
+    ev = _events(run)
+    demos = ev["demos"]
+    assert demos["rescored"] == ["reward"] and demos["episodes"] == 1 and demos["pairs"] == 12
+    assert demos["filter"]["method"] == "thesis" and 0 < demos["changed_share"] < 1
+    # eq 14 thresholds come from the bidexhands-scored returns of demo 1, not the stored thesis-reward ones
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["filter"] == to_dict(cfg_from_json(cfg))["filter"] == demos["filter"]
+    ds = load_demos(cup_demo).select([1])
+    rescored = rescore(ds, run_task_config("swing_cup", {"preset": "thesis", "reward": "bidexhands"}))
+    want, stored = human_return(rescored, 0, 300), human_return(ds, 0, 300)
+    assert ev["thresholds"]["human_returns"] == [pytest.approx(want, rel=1e-5)]
+    assert abs(want - stored) > 1.0
+    # physics that differs from the recording is refused with one line, exit 2
+    bad = _cli("train", "--task", "swing_cup", "--demos", cup_demo, "--preset", "small", "--num-envs", 4,
+               "--iterations", 1, "--env", "substeps=3", "--no-progress", "--out", tmp_path / "bad")
+    assert bad.returncode == 2 and "other physics" in bad.stderr
+    last = bad.stderr.strip().splitlines()[-1]  # (an older demo file is also noted on the line before)
+    assert last.startswith("dexteach train: error: ") and "other physics (substeps=2 there, 3 here)" in last
+
+
+def cfg_from_json(d):
+    from dexteach.rl.config import TrainConfig, from_dict
+
+    return from_dict(TrainConfig, d)
+
+
+def test_train_filter_none_is_recorded(tmp_path, cup_demo):
+    from dexteach.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--task", "swing_cup", "--demos", str(cup_demo), "--preset", "small", "--num-envs", "4",
+                 "--iterations", "1", "--filter", "none", "--cfg", "torch_threads=1", "--no-progress",
+                 "--no-tensorboard", "--on-missing-demos", "continue", "--out", str(run)]) == 0
+    demos = _events(run)["demos"]
+    assert demos["filter"]["method"] == "none" and demos["changed_share"] == 0.0 and demos["pairs"] == 24
+    assert demos["rescored"] == []
+    assert json.loads((run / "config.json").read_text())["filter"]["method"] == "none"
