@@ -205,3 +205,15 @@ def test_train_filter_none_is_recorded(tmp_path, cup_demo):
     assert demos["filter"]["method"] == "none" and demos["changed_share"] == 0.0 and demos["pairs"] == 24
     assert demos["rescored"] == []
     assert json.loads((run / "config.json").read_text())["filter"]["method"] == "none"
+
+
+def test_teach_cmd_add_demos_takes_a_selector(tmp_path, capsys):
+    from dexteach.cli import main
+
+    save_npz(tmp_path / "d.npz", toy_demos(2, max_episode_steps=5))
+    (tmp_path / "run").mkdir()
+    assert main(["teach-cmd", str(tmp_path / "run"), "add-demos", f"{tmp_path / 'd.npz'}:1"]) == 0
+    sent = json.loads(next((tmp_path / "run" / "commands").glob("*.json")).read_text())
+    assert sent["arg"].endswith("d.npz:1")
+    assert main(["teach-cmd", str(tmp_path / "run"), "add-demos", f"{tmp_path / 'nope.npz'}:1"]) == 2
+    assert "add-demos needs an existing demo file" in capsys.readouterr().err

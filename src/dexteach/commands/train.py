@@ -318,9 +318,8 @@ class TeachCmd:
 
     def run(self) -> int:
         """Write the command file atomically; print where."""
-        from dexteach.rl.control import send_command
-
         from dexteach.demos.selector import spec_exists
+        from dexteach.rl.control import send_command
 
         if self.command == "add-demos" and (self.path is None or not spec_exists(self.path)):
             raise DexteachError(f"add-demos needs an existing demo file, got {self.path}")
