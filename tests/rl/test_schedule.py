@@ -97,6 +97,13 @@ def test_positive_human_return_uses_eq14_as_printed_even_with_negative_rewards(c
     assert ev["human_returns"] == [pytest.approx(20.0)] and ev["formula"] == ["w_p*r_h"]
 
 
+def test_offset_form_restores_the_old_thresholds(cfg_factory):
+    tr = _trainer(cfg_factory, weight=(0.5,), threshold_form="offset")
+    tr.env.reward_range = (-1.0, 1.0)  # L = -10, r_h = 20: -10 + 0.5 * 30 = 5
+    assert tr.plugins[0].thresholds(tr) == [pytest.approx(5.0)]
+    assert tr.plugins[0].threshold_parts(tr)[0]["printed"] == pytest.approx(10.0)
+
+
 def test_threshold_event_logs_printed_and_used_when_they_differ(cfg_factory):
     # r_h = -2 <= 0: printed 0.7 * -2 = -1.4 would be above r_h; used -10 + 0.7 * 8 = -4.4
     tr = _trainer(cfg_factory, weight=(0.7,), human_returns=(-2.0,))

@@ -127,6 +127,9 @@ class CurriculumConfig:
     """Override r_h^i (episode-return units, one per subtask); None derives it from the demos."""
     thresholds: tuple[float, ...] | None = None
     """Override the thresholds r_thre^i (episode-return units); wins over weight and human_returns."""
+    threshold_form: Literal["thesis", "offset"] = "thesis"
+    """'thesis': r_thre = w_p r_h as printed (the offset form only where r_h <= 0); 'offset': always
+    L + w_p (r_h - L) with L the lowest possible return (the behaviour before issue 9)."""
     on_missing_demos: Literal["wait", "continue"] = "wait"
     """When a subtask has no demos: 'wait' for teach-cmd add-demos/continue, or 'continue' without BC."""
 

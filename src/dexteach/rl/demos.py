@@ -32,7 +32,9 @@ class DemoData(Protocol):
     subtasks: tuple[str, ...]
     num_episodes: int
 
-    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]: ...
+    def arrays(self, subtask: int | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(obs, actions) of the steps of ``subtask`` (None = all); ``filtered=True``: after eq 15-16, else raw."""
+        ...
 
     def subtask_returns(self, subtask: int) -> np.ndarray: ...
 

@@ -9,7 +9,8 @@ branches.
 Threshold of subtask i (eq 14 as printed): ``r_thre^i = w_p^i * r_h^i`` whenever ``r_h^i > 0``. Only where
 ``r_h^i <= 0`` does it fall back to ``L + w_p^i * (r_h^i - L)`` with ``L = reward_range[0] * max_episode_steps``
 (the lowest possible return): a negative r_h times w_p < 1 would lie *above* r_h, a target the teacher never
-reached. `threshold` returns both numbers; the ``thresholds`` event logs both. ``r_h^i`` comes from
+reached. ``CurriculumConfig.threshold_form="offset"`` uses the offset form for every r_h (the old behaviour).
+The ``thresholds`` event logs the printed value and the one used. ``r_h^i`` comes from
 `dexteach.rl.demos.human_return` (the demonstrators' return rate through subtask i, times the episode length)
 unless ``CurriculumConfig.human_returns`` overrides it; ``CurriculumConfig.thresholds`` overrides r_thre itself.
 The last subtask has no threshold: it runs to the iteration budget.
@@ -175,15 +176,15 @@ class SubtaskCurriculum(_Base):
             else:  # no demos: no threshold, the subtask runs until a teacher moves on
                 out.append({"r_h": None, "printed": math.inf, "used": math.inf, "formula": "no demos"})
                 continue
-            used, formula = threshold(w, r_h, low)
+            used, formula = threshold(w, r_h, low, always_offset=cfg.threshold_form == "offset")
             out.append({"r_h": r_h, "printed": w * r_h, "used": used, "formula": formula})
         self._cache = (trainer.demos_version, out)
         return out
 
 
-def threshold(weight: float, r_h: float, lowest_return: float) -> tuple[float, str]:
+def threshold(weight: float, r_h: float, lowest_return: float, always_offset: bool = False) -> tuple[float, str]:
     """Eq 14: (r_thre, formula). ``w_p r_h`` when r_h > 0 (as printed), else ``L + w_p (r_h - L)``."""
-    if r_h > 0:
+    if r_h > 0 and not always_offset:
         return weight * r_h, "w_p*r_h"
     return lowest_return + weight * (r_h - lowest_return), "L+w_p*(r_h-L)"
 
