@@ -59,6 +59,8 @@ def recorded_task_config(dataset: DemoDataset, path: str | Path | None = None) -
     cls = TASKS[dataset.task]
     legacy = dict((dataset.config or {}).get("task_config") or {})
     cfg = dataclasses.asdict(build_config(cls.config_type, legacy))
+    if set(cfg) <= set(legacy):  # a full config kept under config["task_config"]
+        return cfg, ""
     extra = f" plus its stored overrides {legacy}" if legacy else ""
     return cfg, f"the demo file stores no task configuration (an older file): assuming {dataset.task}'s defaults{extra}"
 
