@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from dexteach.demos.filters import FilterConfig, filter_actions, knn_replace, time_neighbours, zero_small
 from dexteach.demos.joints import compose_action, targets_to_unit, unit_to_targets
 from dexteach.demos.pd import BasePD, PDConfig, rotation_error
 from dexteach.demos.quat import IDENTITY, rotvec_to_quat
 from dexteach.errors import DexteachError
+from dexteach.filters import FilterConfig, filter_actions, knn_replace, time_neighbours, zero_small
 
 
 def test_pd_on_constructed_error():
@@ -90,3 +90,11 @@ def test_filter_actions_pipeline_dims_and_state_neighbourhood():
         filter_actions(acts, FilterConfig(neighbourhood="state"))
     with pytest.raises(DexteachError):
         filter_actions(acts, FilterConfig(neighbourhood="space"))
+
+
+def test_filter_method_none_returns_a_copy_of_the_raw_actions():
+    acts = np.array([[0.01, 0.5], [0.9, -0.005], [0.2, 0.3]])
+    out = filter_actions(acts, FilterConfig(method="none"))
+    assert np.array_equal(out, acts) and out is not acts
+    with pytest.raises(DexteachError, match="filter method"):
+        filter_actions(acts, FilterConfig(method="median"))

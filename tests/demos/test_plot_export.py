@@ -7,9 +7,9 @@ import pytest
 
 from dexteach.demos import DemoDataset
 from dexteach.demos.export import export_lerobot, export_robomimic
-from dexteach.demos.filters import FilterConfig
 from dexteach.demos.plot import action_pca, plot_action_pca
 from dexteach.errors import DexteachError
+from dexteach.filters import FilterConfig
 
 
 def noisy_dataset(factory):

@@ -347,7 +347,7 @@ class FilterCmd:
     def run(self) -> int:
         """Filter and save."""
         from dexteach.demos import save_demos
-        from dexteach.demos.filters import FilterConfig
+        from dexteach.filters import FilterConfig
 
         ds = _load(self.path)
         f = ds.filtered(FilterConfig(self.a_threshold, self.epsilon, self.k, self.neighbourhood))

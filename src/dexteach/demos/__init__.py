@@ -1,4 +1,4 @@
-"""Demonstrations: hand tracking, retargeting, base PD, the thesis filters, the episode store and exporters.
+"""Demonstrations: hand tracking, retargeting, base PD, the episode store and exporters.
 
 Importing this package is light (numpy only; h5py, sklearn, minari and matplotlib load on first use; no mujoco).
 """

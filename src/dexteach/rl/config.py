@@ -20,6 +20,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from dexteach.filters import FilterConfig
+
 Method = Literal["ppo", "warm-start", "ibc-rl"]
 
 
@@ -125,6 +127,9 @@ class CurriculumConfig:
     """Override r_h^i (episode-return units, one per subtask); None derives it from the demos."""
     thresholds: tuple[float, ...] | None = None
     """Override the thresholds r_thre^i (episode-return units); wins over weight and human_returns."""
+    threshold_form: Literal["thesis", "offset"] = "thesis"
+    """'thesis': r_thre = w_p r_h as printed (the offset form only where r_h <= 0); 'offset': always
+    L + w_p (r_h - L) with L the lowest possible return (the behaviour before issue 9)."""
     on_missing_demos: Literal["wait", "continue"] = "wait"
     """When a subtask has no demos: 'wait' for teach-cmd add-demos/continue, or 'continue' without BC."""
 
@@ -186,6 +191,8 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     stuck: StuckConfig = field(default_factory=StuckConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    """Algorithm 1 line 5: eq 15-16 on every loaded demo before BC (``method='none'`` keeps raw actions)."""
 
 
 def thesis() -> TrainConfig:
