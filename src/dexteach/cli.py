@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "train": "dexteach.commands.train:TrainCmd",
     "eval": "dexteach.commands.train:EvalCmd",
     "teach-cmd": "dexteach.commands.train:TeachCmd",
+    "console": "dexteach.commands.console:ConsoleCmd",
     "demos record": "dexteach.commands.demos:RecordCmd",
     "demos synth": "dexteach.commands.demos:SynthCmd",
     "demos info": "dexteach.commands.demos:InfoCmd",

@@ -100,6 +100,10 @@ class TrainCmd:
     cfg: list[str] = field(default_factory=list)
     """Training config overrides as dotted KEY=VALUE (JSON values), e.g. bc.epochs=5 bc.replay_epochs=2
     stuck.window=50 curriculum.weight=[0.6] episode_window=64 ppo.mode=reference (see docs/learning.md)."""
+    console: bool = False
+    """Also serve the teacher's console for this run on 127.0.0.1 (its own process; stops with the run)."""
+    console_port: int = 8765
+    """Port of --console (0: any free port; the URL is printed)."""
 
     def _config(self) -> tuple[Any, dict[str, Any], Path]:
         from dexteach.rl.config import PRESETS
@@ -153,7 +157,16 @@ class TrainCmd:
             trainer.load(ckpt)
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "run.json", json.dumps(run, indent=2))
-        last = trainer.train()
+        page = None
+        if self.console:  # its own process: rendering and a crashed page never touch the trainer
+            from dexteach.console.server import spawn
+
+            page = spawn(out, "127.0.0.1", self.console_port)
+        try:
+            last = trainer.train()
+        finally:
+            if page is not None:
+                page.terminate()
         print(
             json.dumps(
                 {

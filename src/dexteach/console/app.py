@@ -1,0 +1,385 @@
+"""The console's HTTP API (Starlette): the page, a server-sent-event stream per run, and the teacher's actions.
+
+Reads go through `dexteach.console.state`; every state-changing request (command, upload, synthetic demos)
+must carry the console's token (``X-Dexteach-Token`` header or ``token`` form field, compared in constant
+time). Runs are named by their key in the discovered list, files by a path that `confine` keeps inside the
+served folder; nothing a request names is executed. Commands go to the run only through ``send_command``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.middleware import Middleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from dexteach.console import demos_view, state
+from dexteach.console.paths import DEMO_SUFFIXES, confine, demo_files
+from dexteach.console.snapshots import SnapshotConfig, Snapshotter
+from dexteach.errors import DexteachError
+from dexteach.rl.control import COMMAND_NAMES, send_command
+
+STATIC = Path(__file__).parent / "static"
+TOKEN_HEADER = "x-dexteach-token"
+LOOPBACK_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]"]
+
+
+@dataclass
+class ConsoleConfig:
+    """What one console serves and how."""
+
+    root: Path
+    """Run dir or experiment folder."""
+    token: str
+    """Secret every state-changing request must carry."""
+    max_upload_mb: float = 64.0
+    """Largest accepted demo upload."""
+    loopback: bool = True
+    """Served on a loopback address only (then Host headers other than localhost are refused)."""
+    snapshots: SnapshotConfig = field(default_factory=SnapshotConfig)
+    """Rendering of the policy."""
+    poll_seconds: float = 0.5
+    """How often the stream looks for new metrics lines."""
+
+
+class Console:
+    """The served folder's runs and their per-run helpers (tails, renderers, synthetic-demo jobs)."""
+
+    def __init__(self, cfg: ConsoleConfig):
+        self.cfg = cfg
+        self.root = cfg.root.resolve()
+        self.runs: dict[str, state.Run] = {}
+        self.snapshotters: dict[str, Snapshotter] = {}
+        self.jobs: dict[str, dict[str, Any]] = {}
+        self._scanned = 0.0
+        self._lock = threading.Lock()
+        self.rescan(force=True)
+
+    @property
+    def mode(self) -> str:
+        """'run' when the folder is one run dir, else 'experiment'."""
+        return "run" if state.is_run_dir(self.root) or list(self.runs) == ["."] else "experiment"
+
+    def rescan(self, force: bool = False) -> bool:
+        """Find run dirs again (at most every 5 s); True when the list changed."""
+        if not force and time.monotonic() - self._scanned < 5.0:
+            return False
+        self._scanned = time.monotonic()
+        paths = state.discover_runs(self.root)
+        if not paths:  # `train --console` starts before the trainer wrote anything: the folder is the run
+            paths = [self.root]
+        with self._lock:
+            old = set(self.runs)
+            for p in paths:
+                run = state.Run(self.root, p)
+                self.runs.setdefault(run.rel, run)
+            return set(self.runs) != old
+
+    def run(self, key: str | None) -> state.Run:
+        """The run named `key` (its path relative to the folder); a single run may be named by nothing."""
+        if key in (None, "") and len(self.runs) == 1:
+            return next(iter(self.runs.values()))
+        if key not in self.runs:
+            raise DexteachError(f"unknown run {key!r}")
+        return self.runs[key]
+
+    def subtask_names(self, run: state.Run) -> list[str]:
+        """The env's subtask names (empty when the env cannot be built here)."""
+        try:
+            return demos_view.env_spec(run.config())["subtasks"]
+        except Exception:
+            return []
+
+    def snapshotter(self, run: state.Run) -> Snapshotter:
+        """The run's renderer thread, started on first use."""
+        with self._lock:
+            if run.rel not in self.snapshotters:
+                def latest() -> int:
+                    rows = run.tail.since(0)
+                    return int(rows[-1].get("iteration", 0)) if rows else 0
+
+                self.snapshotters[run.rel] = Snapshotter(run.path, run.config, latest, self.cfg.snapshots)
+            snap = self.snapshotters[run.rel]
+        if run.config().get("task") == "toy":
+            snap.info = {"state": "the toy env has no 3D scene to render"}
+        else:
+            snap.start()
+        return snap
+
+    def run_state(self, run: state.Run) -> dict[str, Any]:
+        """Everything the page shows about one run except the rows and the demo statistics."""
+        run.tail.poll()
+        config = run.config()
+        out = state.schedule_state(run.tail.since(0), config, self.subtask_names(run))
+        out.update({
+            "run": run.rel,
+            "task": config.get("task") or run.run_info().get("task"),
+            "heartbeat": state.heartbeat(run.path),
+            "metrics_age_s": state.metrics_age(run.path),
+            "waiting_states": state.waiting_states(run.path),
+            "demo_paths": state.demo_paths(run),
+            "folder_demos": demo_files(self.root),
+            "render": self.snapshotter(run).info,
+            "job": self.jobs.get(run.rel),
+            "save_interval": (config.get("log") or {}).get("save_interval"),
+        })
+        return out
+
+
+def _sse(event: str, data: Any) -> str:
+    return f"event: {event}\ndata: {json.dumps(data)}\n\n"
+
+
+def _error(message: str, status: int = 400) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+def _token_ok(console: Console, given: str | None) -> bool:
+    return bool(given) and hmac.compare_digest(str(given).encode(), console.cfg.token.encode())
+
+
+def create_app(cfg: ConsoleConfig) -> Starlette:
+    """The Starlette app serving `cfg.root`."""
+    console = Console(cfg)
+    limit = int(cfg.max_upload_mb * 1024 * 1024)
+
+    async def index(request: Request) -> Response:
+        return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
+
+    async def runs(request: Request) -> Response:
+        await run_in_threadpool(console.rescan)
+        labels = [r.label() for r in console.runs.values()]
+        return JSONResponse({"mode": console.mode, "root": console.root.name, "runs": labels,
+                             "needs_token": True})
+
+    async def stream(request: Request) -> Response:
+        key = request.query_params.get("run", "")
+        try:
+            watched = list(console.runs.values()) if key == "*" else [console.run(key)]
+        except DexteachError as exc:
+            return _error(str(exc), 404)
+        detail = key != "*"
+
+        async def events():
+            seen = {r.rel: (r.tail.generation, 0) for r in watched}
+            last_state = 0.0
+            while not await request.is_disconnected():
+                if not detail and await run_in_threadpool(console.rescan):
+                    watched[:] = list(console.runs.values())
+                    yield _sse("runs", [r.label() for r in watched])
+                for r in watched:
+                    await run_in_threadpool(r.tail.poll)
+                    gen, index = seen.get(r.rel, (r.tail.generation, 0))
+                    if gen != r.tail.generation:
+                        gen, index = r.tail.generation, 0
+                        yield _sse("reset", {"run": r.rel})
+                    new = r.tail.since(index)
+                    if new:
+                        yield _sse("rows", {"run": r.rel, "rows": new})
+                    seen[r.rel] = (gen, index + len(new))
+                if detail and time.monotonic() - last_state > 1.0:
+                    last_state = time.monotonic()
+                    yield _sse("state", await run_in_threadpool(console.run_state, watched[0]))
+                await asyncio.sleep(cfg.poll_seconds)
+
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    async def run_state(request: Request) -> Response:
+        try:
+            run = console.run(request.query_params.get("run"))
+        except DexteachError as exc:
+            return _error(str(exc), 404)
+        return JSONResponse(await run_in_threadpool(console.run_state, run))
+
+    def _demo_path(run: state.Run, index: str | None) -> Path:
+        paths = state.demo_paths(run)
+        if index is None or not index.isdigit() or int(index) >= len(paths):
+            raise DexteachError("unknown demo file index")
+        return Path(paths[int(index)])
+
+    async def demos(request: Request) -> Response:
+        try:
+            run = console.run(request.query_params.get("run"))
+        except DexteachError as exc:
+            return _error(str(exc), 404)
+
+        def summarise() -> list[dict[str, Any]]:
+            out = []
+            for i, p in enumerate(state.demo_paths(run)):
+                try:
+                    out.append({"index": i, "file": Path(p).name, **demos_view.summary(Path(p))})
+                except Exception as exc:
+                    out.append({"index": i, "file": Path(p).name, "error": str(exc).splitlines()[0]})
+            return out
+
+        return JSONResponse({"run": run.rel, "files": await run_in_threadpool(summarise)})
+
+    async def pca(request: Request) -> Response:
+        try:
+            run = console.run(request.query_params.get("run"))
+            path = _demo_path(run, request.query_params.get("i"))
+            png = await run_in_threadpool(demos_view.pca_png, path)
+        except DexteachError as exc:
+            return _error(str(exc))
+        return Response(png, media_type="image/png")
+
+    async def render(request: Request) -> Response:
+        try:
+            run = console.run(request.query_params.get("run"))
+        except DexteachError as exc:
+            return _error(str(exc), 404)
+        png = console.snapshotter(run).png
+        if png is None:
+            return _error("no picture yet", 404)
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+    async def _authorised(request: Request, form: Any) -> bool:
+        return _token_ok(console, request.headers.get(TOKEN_HEADER) or (form.get("token") if form else None))
+
+    async def command(request: Request) -> Response:
+        form = await request.form()
+        if not await _authorised(request, form):
+            return _error("wrong or missing token", 403)
+        try:
+            run = console.run(form.get("run"))
+            cmd = str(form.get("cmd", ""))
+            if cmd not in COMMAND_NAMES:
+                raise DexteachError(f"unknown command {cmd!r}")
+            arg = None
+            if cmd == "add-demos":
+                path = confine(console.root, str(form.get("file", "")))
+                if path.suffix.lower() not in DEMO_SUFFIXES or not path.is_file():
+                    raise DexteachError("add-demos needs a .h5/.hdf5/.npz file inside the folder")
+                await run_in_threadpool(demos_view.load_checked, path, run.config())
+                arg = str(path)
+            written = send_command(run.path, cmd, arg)
+        except DexteachError as exc:
+            return _error(str(exc))
+        return JSONResponse({"sent": cmd, "file": written.name})
+
+    async def upload(request: Request) -> Response:
+        length = request.headers.get("content-length")
+        if length is None or not length.isdigit():
+            return _error("uploads need a Content-Length", 411)
+        if int(length) > limit + 64 * 1024:
+            return _error(f"upload larger than {cfg.max_upload_mb:g} MB", 413)
+        form = await request.form(max_files=1, max_fields=4)
+        if not await _authorised(request, form):
+            return _error("wrong or missing token", 403)
+        tmp = None
+        try:
+            run = console.run(form.get("run"))
+            item = form.get("file")
+            if item is None or not hasattr(item, "read"):
+                raise DexteachError("no file in the upload")
+            name = re.sub(r"[^A-Za-z0-9._-]", "_", Path(item.filename or "upload").name).lstrip(".") or "upload"
+            if Path(name).suffix.lower() not in DEMO_SUFFIXES:
+                raise DexteachError("uploads must be .h5, .hdf5 or .npz demo files")
+            data = await item.read()
+            if len(data) > limit:
+                raise DexteachError(f"upload larger than {cfg.max_upload_mb:g} MB")
+            folder = run.path / "uploads"
+            folder.mkdir(exist_ok=True)
+            final = folder / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
+            tmp = folder / f".{final.name}.tmp{Path(name).suffix}"  # same suffix: the loaders pick by it
+            tmp.write_bytes(data)
+            await run_in_threadpool(demos_view.load_checked, tmp, run.config())
+            os.replace(tmp, final)
+            tmp = None
+            send_command(run.path, "add-demos", str(final))
+        except DexteachError as exc:
+            return _error(str(exc))
+        finally:
+            if tmp is not None:
+                tmp.unlink(missing_ok=True)
+        return JSONResponse({"sent": "add-demos", "file": final.relative_to(run.path).as_posix()})
+
+    async def synth(request: Request) -> Response:
+        form = await request.form()
+        if not await _authorised(request, form):
+            return _error("wrong or missing token", 403)
+        try:
+            run = console.run(form.get("run"))
+            job = _start_synth(console, run, str(form.get("subtask", "")), str(form.get("count", "3")))
+        except DexteachError as exc:
+            return _error(str(exc))
+        return JSONResponse(job)
+
+    routes = [
+        Route("/", index),
+        Route("/api/runs", runs),
+        Route("/api/stream", stream),
+        Route("/api/state", run_state),
+        Route("/api/demos", demos),
+        Route("/api/pca.png", pca),
+        Route("/api/render.png", render),
+        Route("/api/command", command, methods=["POST"]),
+        Route("/api/upload", upload, methods=["POST"]),
+        Route("/api/synth", synth, methods=["POST"]),
+        Mount("/static", StaticFiles(directory=STATIC), name="static"),
+    ]
+    middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=LOOPBACK_HOSTS)] if cfg.loopback else []
+    app = Starlette(routes=routes, middleware=middleware)
+    app.state.console = console
+    return app
+
+
+def _start_synth(console: Console, run: state.Run, subtask: str, count: str) -> dict[str, Any]:
+    """Record demos of `subtask` with the synthetic teacher from the learner's waiting states, then add them.
+
+    The command line is fixed; only validated values enter it: the task from config.json, a subtask index
+    in range, a count in 1..20, the states file the trainer wrote and an output path the console picks.
+    """
+    if not subtask.isdigit() or not count.isdigit() or not 1 <= int(count) <= 20:
+        raise DexteachError("synthetic demos need a subtask index and a count between 1 and 20")
+    i, n = int(subtask), int(count)
+    config = run.config()
+    names = console.subtask_names(run)
+    if i >= len(names):
+        raise DexteachError(f"subtask {i} does not exist (the task has {len(names)})")
+    states = state.waiting_states(run.path)
+    if i not in states:
+        raise DexteachError(f"the learner saved no states for subtask {i} (states/waiting_subtask{i}.npz)")
+    job = console.jobs.get(run.rel)
+    if job and job.get("state") == "running":
+        raise DexteachError("synthetic demos are already being recorded")
+    out = run.path / "teacher_demos" / f"synth_subtask{i}_{time.strftime('%Y%m%d-%H%M%S')}.hdf5"
+    argv = [sys.executable, "-m", "dexteach.cli", "demos", "synth", "--task", str(config["task"]),
+            "--subtask", names[i], "--from-state", str(run.path / states[i]), "--count", str(n), "--out", str(out)]
+    job = {"state": "running", "text": f"recording {n} synthetic demo(s) of subtask {i} ({names[i]})"}
+    console.jobs[run.rel] = job
+
+    def work() -> None:
+        out.parent.mkdir(exist_ok=True)
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
+        if proc.returncode != 0:
+            lines = (proc.stderr or proc.stdout).strip().splitlines()
+            job.update(state="failed", text=lines[-1] if lines else f"exit status {proc.returncode}")
+            return
+        try:
+            demos_view.load_checked(out, config)
+            send_command(run.path, "add-demos", str(out))
+            job.update(state="done", text=f"sent {out.name} to the learner with add-demos")
+        except DexteachError as exc:
+            job.update(state="failed", text=str(exc))
+
+    threading.Thread(target=work, name="console-synth", daemon=True).start()
+    return job

@@ -1,0 +1,102 @@
+"""The demos panel: per-subtask counts, lengths, returns and success of a demo file, and the Fig. 4 PCA picture.
+
+Also the check a demo file must pass before the learner sees it (task, dimensions, subtask names).
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dexteach.errors import DexteachError
+
+_SPECS: dict[str, dict[str, Any]] = {}
+_LOCK = threading.Lock()
+
+
+def env_spec(config: dict[str, Any]) -> dict[str, Any]:
+    """obs_dim, action_dim and subtask names of the run's env (one 1-env instance, cached per task+kwargs)."""
+    task = config.get("task")
+    if not task:
+        raise DexteachError("the run has no config.json yet: cannot check demos against its task")
+    kwargs = config.get("env_kwargs") or {}
+    key = f"{task}:{sorted(kwargs.items())!r}"
+    with _LOCK:
+        if key not in _SPECS:
+            from dexteach.commands.train import make_env
+
+            env = make_env(task, 1, seed=0, **kwargs)
+            _SPECS[key] = {"task": task, "obs_dim": env.obs_dim, "action_dim": env.action_dim,
+                           "subtasks": list(env.subtasks), "max_episode_steps": env.max_episode_steps}
+        return _SPECS[key]
+
+
+def load_checked(path: Path, config: dict[str, Any]) -> Any:
+    """Load a demo file and check it against the run's env; one-line `DexteachError` when it does not fit."""
+    from dexteach.rl.demos import load_demo_source, validate_demos
+
+    spec = env_spec(config)
+    try:
+        demos = load_demo_source(path)
+    except DexteachError:
+        raise
+    except Exception as exc:  # a malformed upload: any parser error becomes one line
+        raise DexteachError(f"cannot read demo file {path.name}: {exc}") from None
+    validate_demos(demos, spec["task"], spec["obs_dim"], spec["action_dim"], tuple(spec["subtasks"]))
+    if not demos.num_episodes:
+        raise DexteachError(f"{path.name} holds no demonstrations")
+    return demos
+
+
+def _stats(values: np.ndarray) -> dict[str, float] | None:
+    values = np.asarray(values, dtype=np.float64)
+    if not len(values):
+        return None
+    return {"mean": float(values.mean()), "min": float(values.min()), "max": float(values.max())}
+
+
+def summary(path: Path) -> dict[str, Any]:
+    """Per subtask: demos with steps in it, their lengths and returns; per file: demos and success share."""
+    from dexteach.rl.demos import load_demo_source
+
+    demos = load_demo_source(path)
+    names = list(demos.subtasks) or [str(i) for i in range(_num_subtasks(demos))]
+    per = []
+    for i, name in enumerate(names):
+        lengths = np.asarray(demos.subtask_lengths(i))
+        try:
+            returns = np.asarray(demos.subtask_returns(i))[lengths > 0]
+        except DexteachError:
+            returns = None
+        per.append({"subtask": i, "name": name, "count": int((lengths > 0).sum()),
+                    "length": _stats(lengths[lengths > 0]), "return": None if returns is None else _stats(returns)})
+    episodes = getattr(demos, "episodes", None)
+    success = None
+    if episodes:
+        success = float(np.mean([bool(len(ep.success) and ep.success[-1]) for ep in episodes]))
+    return {"task": demos.task, "demos": int(demos.num_episodes), "success": success, "subtasks": per,
+            "pca": episodes is not None and bool(episodes)}
+
+
+def _num_subtasks(demos: Any) -> int:
+    sub = getattr(demos, "subtask", None)
+    return int(np.max(sub)) + 1 if sub is not None and len(sub) else 1
+
+
+def pca_png(path: Path) -> bytes:
+    """Fig. 4 (first principal component of each demo's actions, raw vs filtered) as PNG bytes."""
+    import tempfile
+
+    from dexteach.demos import load_demos
+    from dexteach.demos.plot import plot_action_pca
+
+    if path.suffix == ".npz":
+        raise DexteachError("the PCA picture needs an HDF5 demo file (npz files hold no raw actions)")
+    dataset = load_demos(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = plot_action_pca(dataset, Path(tmp) / "pca.png")
+        return io.BytesIO(out.read_bytes()).getvalue()
