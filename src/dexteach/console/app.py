@@ -163,6 +163,9 @@ def create_app(cfg: ConsoleConfig) -> Starlette:
     async def index(request: Request) -> Response:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
+    async def favicon(request: Request) -> Response:
+        return Response(status_code=204)
+
     async def runs(request: Request) -> Response:
         await run_in_threadpool(console.rescan)
         labels = [r.label() for r in console.runs.values()]
@@ -325,6 +328,7 @@ def create_app(cfg: ConsoleConfig) -> Starlette:
 
     routes = [
         Route("/", index),
+        Route("/favicon.ico", favicon),
         Route("/api/runs", runs),
         Route("/api/stream", stream),
         Route("/api/state", run_state),

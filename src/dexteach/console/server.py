@@ -68,7 +68,18 @@ def serve(root: Path, host: str = "127.0.0.1", port: int = 8765, token: str | No
     server.run(sockets=[sock])
 
 
+def _die_with_parent() -> None:
+    """In the child (Linux): get SIGTERM when the trainer dies, however it dies."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def spawn(root: Path, host: str, port: int) -> subprocess.Popen:
     """Start ``dexteach console ROOT`` as a child process (what ``train --console`` does); its URL goes to stdout."""
     argv = [sys.executable, "-m", "dexteach.cli", "console", str(root), "--host", host, "--port", str(port)]
-    return subprocess.Popen(argv)
+    return subprocess.Popen(argv, preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)

@@ -137,7 +137,7 @@ function text(v, digits = 4) {
 
 function showState(s) {
   lastState = s;
-  $("runname").textContent = `${s.task || "?"} · ${s.method || "?"} · ${s.run}`;
+  $("runname").textContent = `${s.task || "?"} · ${s.method || "?"} · ${s.run === "." ? rootName : s.run}`;
   $("total").textContent = s.total_iterations ? ` / ${s.total_iterations}` : "";
   let st = s.status.state, label = st;
   if (st === "training" && s.metrics_age_s > 120) { st = "stalled"; label = `no new metrics for ${Math.round(s.metrics_age_s)} s`; }
@@ -278,7 +278,7 @@ async function loadDemos(run) {
 }
 
 // --- streams -------------------------------------------------------------------------------------------------
-let runsList = [];
+let runsList = [], rootName = "";
 function onRows(ev) {
   const msg = JSON.parse(ev.data);
   (rows[msg.run] ||= []).push(...msg.rows);
@@ -304,6 +304,7 @@ function select(rel) {
 async function start() {
   const info = await (await fetch("/api/runs")).json();
   mode = info.mode;
+  rootName = info.root;
   runsList = info.runs;
   if (mode === "experiment") {
     $("experiment").hidden = false;

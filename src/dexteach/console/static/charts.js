@@ -25,6 +25,7 @@ function ticks(lo, hi, n) {
 
 function fmt(v) {
   const a = Math.abs(v);
+  if (Number.isInteger(v) && a < 1e4) return String(v);
   return a >= 1e4 ? v.toExponential(1) : a >= 100 ? v.toFixed(0) : a >= 1 ? v.toFixed(1) : v.toFixed(2);
 }
 
@@ -59,11 +60,15 @@ function drawChart(svg, opts) {
     svgEl("text", {x: m.l - 4, y: Y(t) + 3, "text-anchor": "end"}, axis).textContent = fmt(t);
   }
   for (const t of ticks(x0, x1, 6)) {
-    svgEl("text", {x: X(t), y: H - m.b + 13, "text-anchor": "middle"}, axis).textContent = fmt(t);
+    if (opts.integerX !== false && !Number.isInteger(t)) continue;
+    svgEl("text", {x: X(t), y: H - m.b + 13, "text-anchor": "middle"}, axis).textContent = String(t);
   }
   svgEl("text", {x: W - m.r, y: H - 2, "text-anchor": "end"}, axis).textContent = opts.xlabel || "iteration";
   svgEl("rect", {x: m.l, y: m.t, width: W - m.l - m.r, height: H - m.t - m.b, fill: "none", stroke: "#c9cdd6"}, svg);
-  for (const mk of markers) {
+  // drawn in order of importance, so a subtask switch or a stuck replay stays visible over a BC line
+  const rank = k => ["bc", "add_demos", "command", "missing_demos", "paused", "replay", "stuck", "subtask_start", "subtask_switch"].indexOf(k);
+  const ordered = [...markers].sort((a, b) => rank(a.kind) - rank(b.kind));
+  for (const mk of ordered) {
     const line = svgEl("line", {x1: X(mk.x), x2: X(mk.x), y1: m.t, y2: H - m.b, stroke: MARK_COLORS[mk.kind] || "#999",
       "stroke-width": 1.5, "stroke-opacity": 0.8, class: "marker " + mk.kind}, svg);
     svgEl("title", {}, line).textContent = `it ${mk.x}: ${mk.kind}: ${mk.text || ""}`;
