@@ -170,3 +170,41 @@ def test_renders_a_simulator_task_from_its_checkpoint(browser, tmp_path):
         if console is not None:
             _stop(console)
         _stop(train)
+
+
+def test_waiting_for_demos_then_an_upload_lets_it_go_on(browser, tmp_path):
+    from dexteach.rl.demos import ArrayDemos
+
+    full = toy_demos(3, max_episode_steps=50)
+    keep = full.subtask == 0  # demos of subtask 0 only: the learner must wait at subtask 1
+    save_npz(tmp_path / "reach_only.npz", ArrayDemos(full.obs[keep], full.actions[keep], full.subtask[keep],
+                                                     full.episode[keep], full.reward[keep], "toy", full.subtasks))
+    save_npz(tmp_path / "both.npz", toy_demos(2, seed=5, max_episode_steps=50))
+    (tmp_path / "broken.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    run = tmp_path / "run"
+    proc, url = _start(["train", "--task", "toy", "--method", "ibc-rl", "--demos", str(tmp_path / "reach_only.npz"),
+                        "--preset", "small", "--num-envs", "8", "--iterations", "100000", "--out", str(run),
+                        "--no-progress", "--no-tensorboard", "--cfg", "torch_threads=1", "episode_window=8",
+                        "curriculum.thresholds=[-1]", "--console", "--console-port", "0"], cwd=tmp_path)
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1250})
+        page.goto(url)
+        page.wait_for_function("document.querySelector('#status').textContent === 'waiting for demos'",
+                               timeout=120_000)
+        assert "waiting for demonstrations of subtask 1" in page.locator("#bannertext").inner_text()
+        page.locator("#upload").set_input_files(str(tmp_path / "broken.npz"))
+        page.get_by_role("button", name="Upload and add").click()
+        page.wait_for_selector("#feedback:has-text('refused: cannot read demo file')", timeout=30_000)
+        page.screenshot(path=str(tmp_path / "console_waiting.png"), full_page=True)
+        waited = _iteration(page)
+        page.locator("#upload").set_input_files(str(tmp_path / "both.npz"))
+        page.get_by_role("button", name="Upload and add").click()
+        page.wait_for_selector("#feedback:has-text('uploaded and checked')", timeout=30_000)
+        page.wait_for_function(f"Number(document.querySelector('#iteration').textContent) > {waited}",
+                               timeout=60_000)
+        page.wait_for_selector("#banner", state="hidden", timeout=30_000)
+        assert [p.name.split("-", 2)[-1] for p in (run / "uploads").iterdir()] == ["both.npz"]
+        kinds = [e["event"] for e in _events(run)]
+        assert kinds.index("missing_demos") < kinds.index("add_demos") and "bc" in kinds[kinds.index("add_demos"):]
+    finally:
+        _stop(proc)

@@ -304,7 +304,10 @@ def create_app(cfg: ConsoleConfig) -> Starlette:
             final = folder / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}"
             tmp = folder / f".{final.name}.tmp{Path(name).suffix}"  # same suffix: the loaders pick by it
             tmp.write_bytes(data)
-            await run_in_threadpool(demos_view.load_checked, tmp, run.config())
+            try:
+                await run_in_threadpool(demos_view.load_checked, tmp, run.config())
+            except DexteachError as exc:  # name the file as the teacher knows it, not our temporary copy
+                raise DexteachError(str(exc).replace(str(tmp), name).replace(tmp.name, name)) from None
             os.replace(tmp, final)
             tmp = None
             send_command(run.path, "add-demos", str(final))

@@ -198,7 +198,7 @@ function showState(s) {
   }
   // events
   const tb = $("events").querySelector("tbody");
-  tb.innerHTML = "";
+  tb.innerHTML = s.events.length ? "" : "<tr><td></td><td class='kind'>–</td><td>no events yet</td></tr>";
   for (const e of s.events) {
     const tr = document.createElement("tr");
     tr.className = "k-" + e.event;
@@ -210,6 +210,16 @@ function showState(s) {
     }
     tb.appendChild(tr);
   }
+  // which buttons mean something for this method
+  const noDemos = s.method === "ppo", noSubtasks = s.method !== "ibc-rl";
+  for (const [cmd, off, why] of [["replay", noDemos, "ppo uses no demos"], ["next-subtask", noSubtasks,
+    "only ibc-rl has subtasks"], ["continue", noDemos, "ppo never waits for demos"]]) {
+    const b = document.querySelector(`button[data-cmd="${cmd}"]`);
+    b.disabled = off;
+    b.dataset.why = off ? why : "";
+  }
+  $("methodnote").textContent = noDemos ? "This is a ppo run: it uses no demos, so only pause and resume act on it." :
+    noSubtasks ? "This is a warm-start run: BC once, then PPO; no subtasks." : "";
   // demo choices in the folder
   const sel = $("demofile"), want = s.folder_demos.join("|");
   if (sel.dataset.key !== want) {
