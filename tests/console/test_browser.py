@@ -162,6 +162,8 @@ def test_renders_a_simulator_task_from_its_checkpoint(browser, tmp_path):
         assert size == [5 * 200, 3 * 150]  # 5 moments x 3 envs
         assert "Checkpoint of iteration" in page.locator("#robotcap").inner_text()
         assert "open_scissors" in page.locator("#runname").inner_text()
+        assert page.locator("button[data-cmd='replay']").is_disabled()  # ppo has no demos to replay
+        assert page.locator("button[data-cmd='pause']").is_enabled()
         page.screenshot(path=str(tmp_path / "console_sim.png"), full_page=True)
         if os.environ.get("DEXTEACH_DOCS_SCREENSHOT"):
             DOCS_IMG.parent.mkdir(exist_ok=True)
@@ -208,3 +210,33 @@ def test_waiting_for_demos_then_an_upload_lets_it_go_on(browser, tmp_path):
         assert kinds.index("missing_demos") < kinds.index("add_demos") and "bc" in kinds[kinds.index("add_demos"):]
     finally:
         _stop(proc)
+
+
+def test_experiment_folder_groups_every_run_by_task_and_method(browser, tmp_path):
+    from dexteach.rl.config import PRESETS
+    from dexteach.rl.toy import ToyVecEnv
+    from dexteach.rl.trainer import Trainer
+
+    exp = tmp_path / "exp"
+    for method, seed in [("ppo", 0), ("ibc-rl", 0), ("ibc-rl", 1)]:
+        cfg = PRESETS["small"]()
+        cfg.task, cfg.method, cfg.seed, cfg.num_envs, cfg.iterations = "toy", method, seed, 8, 8
+        cfg.episode_window, cfg.torch_threads, cfg.log.progress, cfg.log.tensorboard = 8, 1, False, False
+        demos = None if method == "ppo" else toy_demos(3, max_episode_steps=50)
+        Trainer(cfg, ToyVecEnv(8, seed=seed), demos=demos, run_dir=exp / "toy" / method / f"seed{seed}").train()
+    console, url = _start(["console", str(exp), "--port", "0"], cwd=tmp_path)
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 1250})
+        page.goto(url)
+        page.wait_for_selector("#experiment .group", timeout=60_000)
+        page.wait_for_function("document.querySelectorAll('#g_toy___ibc_rl polyline').length === 2", timeout=60_000)
+        assert page.locator("#experiment h2").all_inner_texts()[1:] == ["toy / ibc-rl", "toy / ppo"]
+        assert page.locator("#g_toy___ppo polyline").count() == 1
+        page.locator(".runlink", has_text="toy/ppo/seed0").click()
+        page.wait_for_function("document.querySelector('#runname').textContent.includes('toy/ppo/seed0')",
+                               timeout=30_000)
+        page.wait_for_function("document.querySelector('#status').textContent === 'finished'", timeout=30_000)
+        assert page.locator("button[data-cmd='pause']").is_disabled()  # a finished run has no trainer to steer
+        page.screenshot(path=str(tmp_path / "console_experiment.png"), full_page=True)
+    finally:
+        _stop(console)

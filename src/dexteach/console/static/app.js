@@ -218,7 +218,12 @@ function showState(s) {
     b.disabled = off;
     b.dataset.why = off ? why : "";
   }
-  $("methodnote").textContent = noDemos ? "This is a ppo run: it uses no demos, so only pause and resume act on it." :
+  const done = st === "finished";
+  document.querySelectorAll("button[data-cmd], #adddemo, #uploadbtn").forEach(b => { if (done) b.disabled = true; });
+  if (!done) document.querySelectorAll("button[data-cmd='pause'], button[data-cmd='resume'], #adddemo, #uploadbtn")
+    .forEach(b => b.disabled = false);
+  $("methodnote").textContent = done ? "This run has finished: there is no trainer to steer (train --resume continues it)." :
+    noDemos ? "This is a ppo run: it uses no demos, so only pause and resume act on it." :
     noSubtasks ? "This is a warm-start run: BC once, then PPO; no subtasks." : "";
   // demo choices in the folder
   const sel = $("demofile"), want = s.folder_demos.join("|");
