@@ -69,6 +69,7 @@ class Console:
         self.snapshotters: dict[str, Snapshotter] = {}
         self.jobs: dict[str, dict[str, Any]] = {}
         self._scanned = 0.0
+        self._demo_scan: tuple[float, list[str]] = (-1e9, [])
         self._lock = threading.Lock()
         self.rescan(force=True)
 
@@ -123,6 +124,13 @@ class Console:
             snap.start()
         return snap
 
+    def folder_demos(self) -> list[str]:
+        """Demo files in the served folder (the tree is walked at most every 3 s)."""
+        now = time.monotonic()
+        if now - self._demo_scan[0] > 3.0:
+            self._demo_scan = (now, demo_files(self.root))
+        return self._demo_scan[1]
+
     def run_state(self, run: state.Run) -> dict[str, Any]:
         """Everything the page shows about one run except the rows and the demo statistics."""
         run.tail.poll()
@@ -135,7 +143,7 @@ class Console:
             "metrics_age_s": state.metrics_age(run.path),
             "waiting_states": state.waiting_states(run.path),
             "demo_paths": state.demo_paths(run),
-            "folder_demos": demo_files(self.root),
+            "folder_demos": self.folder_demos(),
             "render": self.snapshotter(run).info,
             "job": self.jobs.get(run.rel),
             "save_interval": (config.get("log") or {}).get("save_interval"),
