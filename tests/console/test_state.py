@@ -52,6 +52,7 @@ def test_stuck_window_replays_eq19_bookkeeping():
     s = schedule_state(rows, cfg, ["reach", "manipulation"])
     assert s["stuck"]["filled"] == 1 and s["stuck"]["best"] == 6.0  # cleared at the switch, then r_bar entered
     assert s["subtask"] == 1 and s["threshold"] is None  # the last subtask has no threshold
+    assert s["subtask_since"] == 8
     assert [e["event"] for e in s["events"][:2]] == ["subtask_switch", "replay"]  # newest first
 
 

@@ -150,7 +150,7 @@ def schedule_state(rows: list[dict[str, Any]], config: dict[str, Any], subtask_n
     window = int(stuck_cfg.get("window", 100))
     r_u: list[float] = []
     thresholds: list[float | None] | None = None
-    subtask = iteration = env_steps = None
+    subtask = iteration = env_steps = since = None
     r_bar = None
     events: list[dict[str, Any]] = []
     for row in rows:
@@ -160,7 +160,7 @@ def schedule_state(rows: list[dict[str, Any]], config: dict[str, Any], subtask_n
             if e.get("event") == "thresholds" and isinstance(e.get("thresholds"), list):
                 thresholds = [_finite(t) for t in e["thresholds"]]
             if e.get("event") in ("subtask_start", "subtask_switch") and isinstance(e.get("subtask"), int):
-                subtask = e["subtask"]
+                subtask, since = e["subtask"], e.get("iteration")
         if kinds & {"subtask_start", "subtask_switch"}:
             r_u = []
         if "env_steps" in row:
@@ -183,6 +183,7 @@ def schedule_state(rows: list[dict[str, Any]], config: dict[str, Any], subtask_n
         "method": config.get("method"),
         "subtask": subtask,
         "subtask_name": names[subtask] if isinstance(subtask, int) and subtask < len(names) else None,
+        "subtask_since": since,
         "num_subtasks": len(names) or None,
         "r_bar": r_bar,
         "threshold": threshold,

@@ -166,7 +166,8 @@ function showState(s) {
   const add = (k, v, bar, cls) => rows_.push([k, v, bar, cls]);
   add("method", s.method || "–");
   add("current subtask", s.subtask === null ? "– (this method has no subtasks)" :
-    `${s.subtask}${s.subtask_name ? " (" + s.subtask_name + ")" : ""}${s.num_subtasks ? " of " + s.num_subtasks : ""}`);
+    `${s.subtask}${s.subtask_name ? " (" + s.subtask_name + ")" : ""}${s.num_subtasks ? " of " + s.num_subtasks : ""}` +
+    (s.subtask_since === null || s.subtask_since === undefined ? "" : `, since iteration ${s.subtask_since}`));
   add("r̄ (mean return, last N episodes)", s.r_bar === null ? "not yet: R_e does not hold N episodes" : text(s.r_bar));
   const lastSub = s.num_subtasks && s.subtask === s.num_subtasks - 1;
   add("r_thre of this subtask", s.subtask === null ? "–" : lastSub ? "none: the last subtask runs to the iteration budget"
@@ -182,6 +183,8 @@ function showState(s) {
   }
   if (s.thresholds) add("all thresholds r_thre^i", s.thresholds.map((t, i) => `${i}: ${text(t)}`).join(", "));
   add("status", s.status.text);
+  if (s.heartbeat && s.heartbeat.age_s !== undefined) add("trainer heartbeat", `${s.heartbeat.age_s} s ago (trainer.json)`);
+  if (s.metrics_age_s !== null) add("last metrics line", `${s.metrics_age_s} s ago`);
   d.innerHTML = "";
   for (const [k, v, bar, cls] of rows_) {
     const dt = document.createElement("dt"), dd = document.createElement("dd");
@@ -242,8 +245,9 @@ function showState(s) {
   }
   $("robotcap").textContent = r.iteration === undefined ? r.state :
     `Checkpoint of iteration ${r.iteration}: ${r.envs} envs (one per row) acting with the policy's mean action; ` +
-    `frames at steps ${r.steps.join(", ")} of one episode, left to right.` + (r.state === "ok" ? "" : ` (${r.state})`) +
-    " A new picture comes with each checkpoint that is far enough ahead.";
+    `frames at steps ${r.steps.join(", ")} of one episode, left to right. A new picture comes with each checkpoint ` +
+    "that is far enough ahead." + (r.state === "ok" ? "" : r.state === "rendering" ? " (Rendering a newer one now.)" :
+    ` (${r.state})`);
   // demos
   const key = s.run + "|" + s.demo_paths.join("|");
   if (key !== demoKey) { demoKey = key; loadDemos(s.run); }
