@@ -17,7 +17,7 @@ class ConsoleCmd:
     folder: tyro.conf.Positional[Path]
     """A run dir (running or finished) or an experiment folder holding many runs."""
     host: str = "127.0.0.1"
-    """Address to serve on; anything but loopback prints a token that every command must carry."""
+    """Address to serve on (loopback by default); every command from the page carries the token in the printed URL."""
     port: int = 8765
     """Port (0 picks a free one)."""
     max_upload_mb: float = 64.0
