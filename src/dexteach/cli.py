@@ -30,6 +30,9 @@ COMMANDS: dict[str, str] = {
     "demos filter": "dexteach.commands.demos:FilterCmd",
     "demos plot": "dexteach.commands.demos:PlotCmd",
     "demos export": "dexteach.commands.demos:ExportCmd",
+    "experiment run": "dexteach.commands.experiment:ExperimentRunCmd",
+    "experiment status": "dexteach.commands.experiment:ExperimentStatusCmd",
+    "experiment report": "dexteach.commands.experiment:ExperimentReportCmd",
 }
 
 

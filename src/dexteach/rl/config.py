@@ -127,6 +127,11 @@ class CurriculumConfig:
     """Override the thresholds r_thre^i (episode-return units); wins over weight and human_returns."""
     on_missing_demos: Literal["wait", "continue"] = "wait"
     """When a subtask has no demos: 'wait' for teach-cmd add-demos/continue, or 'continue' without BC."""
+    bc_scope: Literal["subtask", "whole"] = "subtask"
+    """Ablation (Fig. 9): BC at each subtask start on D^i ('subtask', the thesis) or on all demos ('whole')."""
+    switch_after: int | None = None
+    """Ablation (Figs. 9, 12): move to the next subtask after this many iterations in the current one instead of
+    when r_bar crosses r_thre (eq 14); None = eq 14."""
 
 
 @dataclass
@@ -137,6 +142,10 @@ class StuckConfig:
     """Replay demos when r_bar has not increased for `window` iterations."""
     window: int = 100
     """M: length of R_u (one r_bar per iteration). Cleared after each replay and at each subtask switch."""
+    replay_at: tuple[int, ...] = ()
+    """Ablation (Fig. 12): also replay right after these iterations (also for warm-start); () = only when stuck."""
+    replay_scope: Literal["subtask", "whole"] = "subtask"
+    """Ablation (Fig. 12): a replay clones D_m^i of the current subtask ('subtask', the thesis) or all of D_m."""
 
 
 @dataclass

@@ -175,8 +175,86 @@ def default_plugins(method: str, curriculum: CurriculumConfig, stuck: StuckConfi
     if method == "ppo":
         return []
     if method == "warm-start":
-        return [WarmStart()]
-    plugins: list = [SubtaskCurriculum(curriculum, num_subtasks)]
-    if stuck.enabled:
+        return [WarmStart(), ScopedReplay(stuck, detect=False)] if stuck.replay_at else [WarmStart()]
+    thesis_switch = curriculum.switch_after is None and curriculum.bc_scope == "subtask"
+    plugins: list = [(SubtaskCurriculum if thesis_switch else AblationCurriculum)(curriculum, num_subtasks)]
+    if stuck.replay_at or stuck.replay_scope != "subtask":
+        plugins.append(ScopedReplay(stuck, detect=stuck.enabled))
+    elif stuck.enabled:
         plugins.append(StuckReplay(stuck))
     return plugins
+
+
+# --- ablation plug-ins (Figs. 9 and 12); the defaults above keep the thesis's schedule -----------------------
+
+
+class AblationCurriculum(SubtaskCurriculum):
+    """The curriculum with the ablation knobs ``curriculum.bc_scope`` and ``curriculum.switch_after``.
+
+    ``bc_scope='whole'`` clones all demos (not only D^i) at each subtask start; ``switch_after=K`` moves to the
+    next subtask K iterations after the current one started, whatever r_bar is (the thesis's Fig. 9 switches
+    after 300). The iteration the current subtask started at is saved in checkpoints.
+    """
+
+    def __init__(self, cfg: CurriculumConfig, num_subtasks: int):
+        super().__init__(cfg, num_subtasks)
+        self.started_at = 0
+
+    def on_subtask(self, trainer: Trainer, subtask: int) -> None:
+        """BC for n_e epochs on D^i, or on every demo with bc_scope='whole'."""
+        self.started_at = trainer.iteration
+        scope = subtask if self.cfg.bc_scope == "subtask" else None
+        what = f"subtask {subtask}" if scope is not None else f"subtask {subtask} (all demos)"
+        trainer.run_bc(scope, trainer.cfg.bc.epochs, reason=f"start of {what}", wait_if_missing=True)
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
+        """Switch after `switch_after` iterations in this subtask, else as eq 14."""
+        after, i = self.cfg.switch_after, trainer.subtask
+        if after is None:
+            super().after_iteration(trainer, metrics)
+        elif i is not None and i < self.num_subtasks - 1 and trainer.iteration - self.started_at >= after:
+            trainer.set_subtask(i + 1, reason=f"{after} iterations in subtask {i} (switch_after)")
+
+    def state_dict(self) -> dict[str, Any]:
+        """The iteration the current subtask started at."""
+        return {"started_at": self.started_at}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore it."""
+        self.started_at = int(state.get("started_at", 0))
+
+
+class ScopedReplay(StuckReplay):
+    """Replays with the knobs ``stuck.replay_at`` (fixed iterations) and ``stuck.replay_scope``.
+
+    With ``detect`` the stuck detector of `StuckReplay` (eq 19) also fires replays. ``replay_scope='whole'``
+    clones all of D_m instead of D_m^i. Same checkpoint key as `StuckReplay` (R_u).
+    """
+
+    def __init__(self, cfg: StuckConfig, detect: bool = True):
+        super().__init__(cfg)
+        self.detect, self.at = detect, {int(i) for i in cfg.replay_at}
+
+    def _replay(self, trainer: Trainer, reason: str) -> None:
+        if self.cfg.replay_scope == "subtask":
+            trainer.replay(reason=reason)
+            return
+        source = trainer.replay_demos if trainer.replay_demos is not None else trainer.demos
+        trainer.log_event("replay", reason, subtask=None, scope="whole")
+        trainer.run_bc(None, trainer.cfg.bc.replay_epochs, reason=f"replay of all demos ({reason})", source=source)
+
+    def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
+        """Replay at the fixed iterations, and when stuck if `detect`."""
+        if trainer.iteration in self.at:
+            self.history.clear()
+            self._replay(trainer, f"fixed replay after iteration {trainer.iteration}")
+            return
+        r_bar = metrics.get("r_bar")
+        if not self.detect or r_bar is None:
+            return
+        self.history.append(float(r_bar))
+        if is_stuck(self.history, self.cfg.window):
+            oldest = self.history[0]
+            self.history.clear()
+            trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+            self._replay(trainer, "stuck")

@@ -1,0 +1,272 @@
+"""``dexteach experiment report``: figures in the thesis's style and a markdown report, from metrics.jsonl only.
+
+Curves: the trainer's ``normalised_return`` (in [0, 1] by the task's reward range) against iterations; per group
+(method or arm) the mean over seeds with a +-1 std band, one panel per task; IBC-RL subtask switches are dotted
+vertical lines and demo replays ticks along the bottom, one per seed and event.
+
+Numbers, per task: the *final* value of a seed is the mean of its last 5 % of iterations (at least one); the
+*best final* is the highest group mean of those. Iterations to 50 % / 80 % are, per seed, the first iteration
+whose normalised return reaches that share of the best final; a seed that never does is "not reached" (never
+extrapolated), and the table says how many seeds reached. The ratio to PPO divides the groups' mean iterations
+to 80 % and is given only when every seed of both groups reached it.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dexteach.errors import DexteachError
+from dexteach.experiments.status import load_experiment
+from dexteach.plots import read_metrics
+
+LEVELS = (0.5, 0.8)
+FINAL_SHARE = 0.05
+
+# The thesis's statements about Figs. 5-8 (Sec. V.C), compared with what the runs show.
+CLAIMS = {
+    "open_scissors": ("Fig. 6: IBC-RL converges in about 3000 iterations, PPO in about 6000 (ratio about 0.5).",
+                      "faster", 0.5),
+    "close_door": ("Fig. 7: IBC-RL converges in about 3000 iterations, PPO in about 5000 (ratio about 0.6); the "
+                   "first 2000 iterations are not faster.", "faster", 0.6),
+    "grasp_and_place": ("Fig. 5: only IBC-RL learns the task; PPO and warm-start stay low.", "only", None),
+    "swing_cup": ("Fig. 8: little early gain from IBC-RL on this simple task; it helps to converge and hold.",
+                  "little", None),
+}
+
+
+@dataclass
+class Curve:
+    """One trial's normalised return per iteration (NaN where none was logged) and its events."""
+
+    values: np.ndarray
+    success: float | None
+    switches: list[int] = field(default_factory=list)
+    replays: list[int] = field(default_factory=list)
+
+
+def read_curve(run_dir: Path, budget: int) -> Curve | None:
+    """The trial's curve from its metrics.jsonl, or None when it has no metrics yet."""
+    try:
+        _, rows = read_metrics(run_dir)
+    except DexteachError:
+        return None
+    values = np.full(budget, np.nan)
+    success, switches, replays = None, [], []
+    for r in rows:
+        it = int(r.get("iteration", 0))
+        if "env_steps" in r and 1 <= it <= budget and r.get("normalised_return") is not None:
+            values[it - 1] = float(r["normalised_return"])
+        if "env_steps" in r and r.get("success_rate") is not None:
+            success = float(r["success_rate"])
+        for ev in r.get("events", []):
+            if ev.get("event") == "subtask_switch":
+                switches.append(int(ev["iteration"]))
+            elif ev.get("event") == "replay":
+                replays.append(int(ev["iteration"]))
+    return Curve(values, success, switches, replays)
+
+
+def final_value(values: np.ndarray) -> float:
+    """Mean of the last 5 % of the logged values (at least one); NaN when nothing was logged."""
+    have = values[~np.isnan(values)]
+    if not len(have):
+        return math.nan
+    return float(have[-max(1, round(FINAL_SHARE * len(values))):].mean())
+
+
+def first_reach(values: np.ndarray, level: float) -> int | None:
+    """First iteration (1-based) whose value is >= level, or None (not reached)."""
+    hit = np.nonzero(values >= level)[0]
+    return int(hit[0]) + 1 if len(hit) else None
+
+
+def _mean_std(xs: list[float]) -> str:
+    xs = [x for x in xs if x is not None and not math.isnan(x)]
+    if not xs:
+        return "-"
+    return f"{np.mean(xs):.3f} ± {np.std(xs):.3f}" if len(xs) > 1 else f"{xs[0]:.3f}"
+
+
+def _reach_cell(its: list[int | None]) -> str:
+    got = [i for i in its if i is not None]
+    if not got:
+        return "not reached"
+    spread = f" ± {np.std(got):.0f}" if len(got) > 1 else ""
+    return f"{np.mean(got):.0f}{spread} ({len(got)}/{len(its)})"
+
+
+@dataclass
+class GroupStats:
+    """A group's numbers on one task."""
+
+    name: str
+    label: str
+    curves: list[Curve]
+    finals: list[float]
+    reach: dict[float, list[int | None]]
+
+    def mean_reach(self, level: float) -> float | None:
+        """Mean iterations to `level` when every seed reached it, else None."""
+        its = self.reach[level]
+        return float(np.mean(its)) if its and all(i is not None for i in its) else None
+
+
+def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float]:
+    """Per group on `task`: curves, finals and iterations to each level; and the best final."""
+    groups: list[GroupStats] = []
+    for name, label in exp["groups"].items():
+        curves = []
+        for t in exp["trials"]:
+            if t["task"] == task and t["group"] == name:
+                c = read_curve(out / task / name / f"seed{t['seed']}", t["iterations"])
+                if c is not None:
+                    curves.append(c)
+        groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}))
+    means = [np.nanmean(g.finals) for g in groups if g.finals and not np.all(np.isnan(g.finals))]
+    best = float(max(means)) if means else math.nan
+    for g in groups:
+        g.reach = {lv: [first_reach(c.values, lv * best) if not math.isnan(best) else None for c in g.curves]
+                   for lv in LEVELS}
+    return groups, best
+
+
+def plot(out_png: Path, title: str, panels: dict[str, list[GroupStats]]) -> Path:
+    """One panel per task: mean line and +-1 std band per group, switches (dotted) and replays (ticks)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(2, n)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.4 * cols, 4.0 * rows), dpi=110, squeeze=False)
+    for ax, (task, groups) in zip(axes.flat, panels.items(), strict=False):
+        for g in groups:
+            if not g.curves:
+                continue
+            ys = np.stack([c.values for c in g.curves])
+            x = np.arange(1, ys.shape[1] + 1)
+            with warnings.catch_warnings():  # iterations before any seed logged a value: NaN, no warning
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mean, std = np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
+            (line,) = ax.plot(x, mean, lw=1.4, label=f"{g.label} ({len(g.curves)} seeds)")
+            ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=line.get_color(), lw=0)
+            for c in g.curves:
+                for s in c.switches:
+                    ax.axvline(s, color=line.get_color(), ls=":", lw=0.9)
+                if c.replays:
+                    ax.plot(c.replays, [0.01] * len(c.replays), "|", ms=9, color=line.get_color())
+        ax.set_title(task.replace("_", " "))
+        ax.set_xlabel("iterations")
+        ax.set_ylabel("normalised return")
+        ax.set_ylim(0.0, 1.0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title} (dotted: subtask switches, ticks: demo replays)", fontsize=10)
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_png.with_name(f".{out_png.name}.tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out_png)
+    return out_png
+
+
+def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
+    """A sentence on the thesis's claim for `task` and whether these runs agree, or None when not comparable."""
+    if task not in CLAIMS:
+        return None
+    claim, kind, _ = CLAIMS[task]
+    by = {g.name: g for g in groups}
+    ibc, ppo = by.get("ibc-rl"), by.get("ppo")
+    if ibc is None or ppo is None or not ibc.curves or not ppo.curves:
+        return f"**{task}**. Thesis {claim} Not comparable here: this experiment lacks ibc-rl or ppo runs."
+    f_ibc, f_ppo = float(np.nanmean(ibc.finals)), float(np.nanmean(ppo.finals))
+    i80, p80 = ibc.mean_reach(0.8), ppo.mean_reach(0.8)
+    i50, p50 = ibc.mean_reach(0.5), ppo.mean_reach(0.5)
+    ours = (f"Here (best final {best:.3f}): final ibc-rl {f_ibc:.3f} vs ppo {f_ppo:.3f}; 80 % reached at "
+            f"{_it(i80)} vs {_it(p80)} iterations, 50 % at {_it(i50)} vs {_it(p50)}.")
+    if kind == "faster":
+        if i80 is None or p80 is None:
+            verdict = "cannot be checked: not every seed of both methods reached 80 %."
+        else:
+            ratio = i80 / p80
+            verdict = (f"ratio {ratio:.2f}: " + ("agrees (IBC-RL clearly faster)." if ratio <= 0.75 else
+                       "differs: IBC-RL is not clearly faster here."))
+    elif kind == "only":
+        learns_ppo = p50 is not None
+        if not learns_ppo and i50 is not None:
+            verdict = "agrees: not every PPO seed reaches 50 %, every IBC-RL seed does."
+        elif learns_ppo:
+            verdict = "differs: every PPO seed reaches 50 % too."
+        else:
+            verdict = "differs: not every IBC-RL seed reaches 50 %."
+    else:
+        if i50 is None or p50 is None:
+            verdict = "cannot be checked: not every seed of both methods reached 50 %."
+        else:
+            verdict = (f"early ratio (50 %) {i50 / p50:.2f}: " + (
+                "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
+    return f"**{task}**. Thesis {claim} {ours} Verdict: {verdict}"
+
+
+def _it(x: float | None) -> str:
+    return "not reached (all seeds)" if x is None else f"{x:.0f}"
+
+
+def write_report(out: Path, report_dir: Path) -> list[Path]:
+    """Write ``<name>.png`` and ``report.md`` into `report_dir`; return their paths."""
+    out, report_dir = Path(out), Path(report_dir)
+    exp = load_experiment(out)
+    panels, bests = {}, {}
+    for task in exp["tasks"]:
+        panels[task], bests[task] = task_stats(out, exp, task)
+    if not any(g.curves for gs in panels.values() for g in gs):
+        raise DexteachError(f"{out}: no trial has metrics yet")
+    png = plot(report_dir / f"{exp['name']}.png", exp.get("title") or exp["name"], panels)
+    budgets = sorted({t["iterations"] for t in exp["trials"]})
+    lines = [f"# {exp.get('title') or exp['name']}", ""]
+    if exp.get("figure"):
+        lines += [f"Thesis: {exp['figure']}", ""]
+    lines += [f"Preset `{exp['preset']}`, budget {', '.join(map(str, budgets))} iterations. Normalised return in "
+              "[0, 1] (the task's reward range), mean ± std over seeds. Iterations to 50 % / 80 % of the best "
+              "final normalised return: mean ± std over the seeds that reached it (reached/total); "
+              "\"not reached\" is never extrapolated. Numbers from each trial's metrics.jsonl.", "",
+              f"![{exp['name']}]({png.name})", ""]
+    notes = []
+    for task, groups in panels.items():
+        ref = next((g for g in groups if g.name == "ppo"), groups[0])
+        lines += [f"## {task}", "", f"Best final normalised return: {bests[task]:.3f}." if not math.isnan(bests[task])
+                  else "No data yet.", "",
+                  f"| group | seeds | final norm. return | its to 50 % | its to 80 % | ratio to {ref.label} (80 %) "
+                  "| final success |", "|---|---|---|---|---|---|---|"]
+        for g in groups:
+            r, r_ref = g.mean_reach(0.8), ref.mean_reach(0.8)
+            ratio = f"{r / r_ref:.2f}" if r is not None and r_ref else "n/a"
+            succ = _mean_std([c.success for c in g.curves])
+            lines.append(f"| {g.label} | {len(g.curves)} | {_mean_std(g.finals)} | {_reach_cell(g.reach[0.5])} | "
+                         f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} |")
+        lines.append("")
+        note = compare(task, groups, bests[task])
+        if note:
+            notes.append(note)
+    if notes:
+        lines += ["## Compared with the thesis", "",
+                  "The thesis's budgets are 4000-6000 iterations of its `thesis` preset; iteration counts of other "
+                  "presets or budgets compare only as ratios. The verdicts use a fixed rule: faster = ratio of "
+                  "mean iterations to 80 % <= 0.75; little early gain = ratio at 50 % >= 0.75; only IBC-RL "
+                  "learns = every IBC-RL seed reaches 50 % and not every PPO seed does.", ""]
+        lines += [n + "\n" for n in notes]
+    md = report_dir / "report.md"
+    tmp = md.with_name(".report.md.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(md)
+    return [png, md]

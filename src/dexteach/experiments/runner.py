@@ -1,0 +1,181 @@
+"""Run a spec's trials with Ray core tasks: one task per trial, ``num_cpus`` from the spec, ``max_retries``.
+
+Why Ray core tasks and not Tune: a trial is a whole ``dexteach train`` run with its own checkpoints, resume
+and stopping rule, so Tune's search spaces, schedulers and its own checkpoint/restore layer would duplicate
+what the run dir already does. Core tasks give what is needed: placement by CPU (and GPU) request on one
+machine or a cluster, re-execution of a failed or lost trial (``max_retries`` with ``retry_exceptions``), and
+nothing else to keep in sync. Each attempt looks at its run dir, so a retry resumes from the last checkpoint.
+
+Locally ``ray.init(num_cpus=os.cpu_count())``; ``--address`` joins a running cluster (the experiment dir must
+then be on storage every node sees). ``--max-parallel`` caps how many trials are in flight. The driver prints
+one line per trial state change (polling the trial dirs' state files) and a tqdm bar over iterations, whose ETA
+uses this session's rate. Ray is an optional extra (``pip install dexteach[cluster]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from dexteach.errors import DexteachError
+from dexteach.experiments.spec import Spec, Trial, demo_file
+from dexteach.experiments.trial import check_identity, last_row, read_json, run_trial, trial_state
+
+EXPERIMENT = "experiment.json"
+
+
+def import_ray() -> Any:
+    """Ray, or one clear line saying how to install it."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise DexteachError("dexteach experiment run needs Ray: pip install 'dexteach[cluster]' "
+                            f"(or pip install 'ray>=2.40'); import failed: {exc}") from exc
+    return ray
+
+
+def prepare(spec: Spec) -> None:
+    """Run each prepare step whose output is missing (in order, per task when it names ``{task}``)."""
+    for step in spec.prepare:
+        tasks = spec.tasks if "{task}" in step.creates + step.run else [None]
+        for task in tasks:
+            sub = (lambda s, t=task: s if t is None else s.replace("{task}", t))  # noqa: E731
+            creates = Path(sub(step.creates))
+            if creates.exists():
+                continue
+            if step.needs and not Path(sub(step.needs)).exists():
+                raise DexteachError(f"prepare step for {creates} needs {sub(step.needs)}, which does not exist yet")
+            argv = shlex.split(sub(step.run).replace("{creates}", str(creates)))
+            print(f"prepare: dexteach {' '.join(argv)}", flush=True)
+            rc = subprocess.run([sys.executable, "-m", "dexteach.cli", *argv]).returncode
+            if rc != 0 or not creates.exists():
+                raise DexteachError(f"prepare step failed (exit {rc}): dexteach {' '.join(argv)}")
+    for t in spec.trials:
+        for p in (t.demos, t.replay_demos):
+            if p is not None and not demo_file(p).exists():
+                raise DexteachError(f"{t.key}: demo file not found: {demo_file(p)}")
+
+
+def write_experiment(spec: Spec, out: Path) -> None:
+    """DIR/experiment.json: what the report and status need (groups, labels, trials, budgets)."""
+    data = {"name": spec.name, "title": spec.title, "figure": spec.figure, "preset": spec.preset,
+            "tasks": spec.tasks, "groups": spec.groups, "trials": [dataclasses.asdict(t) for t in spec.trials]}
+    tmp = out / f".{EXPERIMENT}.tmp{os.getpid()}"
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, out / EXPERIMENT)
+
+
+class _Progress:
+    """One line per trial state change (with trials done and an ETA) and, on a terminal, a tqdm bar."""
+
+    def __init__(self, trials: list[Trial], out: Path, states: dict[str, str]):
+        from tqdm import tqdm
+
+        self.trials, self.out, self.states = trials, out, dict(states)
+        self.total = sum(t.iterations for t in trials)
+        self.iters = {t.key: self._iteration(t) for t in trials}
+        self.start_iters, self.t0 = sum(self.iters.values()), time.monotonic()
+        self.bar = tqdm(total=self.total, initial=self.start_iters, unit="it", file=sys.stderr, dynamic_ncols=True,
+                        smoothing=0.05, disable=not sys.stderr.isatty())
+
+    def _iteration(self, t: Trial) -> int:
+        row = last_row(self.out / t.key)
+        return 0 if row is None else min(int(row["iteration"]), t.iterations)
+
+    def summary(self) -> str:
+        """``k/N trials done, ETA ...`` from this session's iteration rate."""
+        done = sum(s == "done" for s in self.states.values())
+        now = sum(self.iters.values())
+        rate = (now - self.start_iters) / max(time.monotonic() - self.t0, 1e-9)
+        eta = "?" if rate <= 0 else time.strftime("%H:%M:%S", time.gmtime((self.total - now) / rate))
+        return f"{done}/{len(self.trials)} trials done, {now}/{self.total} iterations, ETA {eta}"
+
+    def say(self, key: str, state: str, extra: str = "") -> None:
+        """Print a state change (once per change)."""
+        if self.states.get(key) == state:
+            return
+        self.states[key] = state
+        extra = f" {extra}" if extra else ""
+        self.bar.write(f"{time.strftime('%H:%M:%S')} {key}: {state}{extra} [{self.summary()}]", file=sys.stderr)
+        self.bar.set_description(f"trials {sum(s == 'done' for s in self.states.values())}/{len(self.trials)}")
+
+    def poll(self) -> None:
+        """Read every trial's files; report trials that started running; advance the bar."""
+        for t in self.trials:
+            if self.states.get(t.key) == "queued" and trial_state(self.out / t.key, t.iterations) == "running":
+                resumed = (read_json(self.out / t.key / "state.json") or {}).get("resumed")
+                self.say(t.key, "running", "(resumed from its checkpoint)" if resumed else "")
+            it = self._iteration(t)
+            if it > self.iters[t.key]:
+                self.bar.update(it - self.iters[t.key])
+                self.iters[t.key] = it
+
+    def close(self) -> None:
+        """Finish the bar."""
+        self.bar.close()
+
+
+def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parallel: int | None = None,
+                   poll_s: float = 1.0) -> int:
+    """Run every unfinished trial of `spec` into `out`; return 0 when all are done, 1 if any failed."""
+    out.mkdir(parents=True, exist_ok=True)
+    for t in spec.trials:
+        check_identity(t, out / t.key)
+    lock = (out / ".runner.lock").open("w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        raise DexteachError(f"another `dexteach experiment run` is using {out}") from exc
+    prepare(spec)
+    write_experiment(spec, out)
+    states = {t.key: trial_state(out / t.key, t.iterations) for t in spec.trials}
+    todo = [t for t in spec.trials if states[t.key] != "done"]
+    skipped = len(spec.trials) - len(todo)
+    print(f"experiment {spec.name}: {len(spec.trials)} trials, {skipped} already done, {len(todo)} to run "
+          f"-> {out}", file=sys.stderr, flush=True)
+    if not todo:
+        return 0
+    ray = import_ray()
+    threads = spec.resources.num_cpus
+    if address:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    else:
+        ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(run_trial).options(num_cpus=threads, num_gpus=spec.resources.num_gpus,
+                                         max_retries=spec.resources.max_retries, retry_exceptions=True)
+    cap = max_parallel or len(todo)
+    progress = _Progress(spec.trials, out, states)
+    for t in spec.trials:
+        if states[t.key] != "done":
+            progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
+    pending, refs, failed = list(todo), {}, 0
+    try:
+        while pending or refs:
+            while pending and len(refs) < cap:
+                t = pending.pop(0)
+                refs[task.remote(dataclasses.asdict(t), str(out / t.key), threads)] = t
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=poll_s)
+            progress.poll()
+            for ref in ready:
+                t = refs.pop(ref)
+                try:
+                    result = ray.get(ref)
+                    progress.say(t.key, "done", f"({result.get('wall_s', 0):.0f} s)")
+                except Exception as exc:  # Ray re-raised the trial's last failure after its retries
+                    failed += 1
+                    progress.say(t.key, "failed", str(exc).strip().splitlines()[-1][:300])
+        progress.poll()
+    finally:
+        progress.close()
+        ray.shutdown()
+    print(f"experiment {spec.name}: {len(spec.trials) - failed} of {len(spec.trials)} trials done"
+          + (f", {failed} failed (re-run the same command to retry them)" if failed else ""), file=sys.stderr)
+    return 1 if failed else 0

@@ -1,0 +1,53 @@
+"""``dexteach experiment status``: the table of trials from the experiment dir's files alone.
+
+Columns: trial (task/group/seed), state (see `dexteach.experiments.trial.trial_state`), iteration / budget,
+the last logged normalised return and success rate (the trainer's means over its last N episodes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dexteach.errors import DexteachError
+from dexteach.experiments.trial import last_row, read_json, trial_state
+
+
+def load_experiment(out: Path) -> dict[str, Any]:
+    """DIR/experiment.json, or one clear line when DIR is not an experiment dir."""
+    data = read_json(Path(out) / "experiment.json")
+    if data is None:
+        raise DexteachError(f"{out} is not an experiment dir (experiment.json missing); "
+                            "run `dexteach experiment run SPEC --out DIR` first")
+    return data
+
+
+def status_rows(out: Path) -> list[dict[str, Any]]:
+    """One dict per trial: key, state, iteration, budget, normalised_return, success_rate."""
+    rows = []
+    for t in load_experiment(out)["trials"]:
+        key = f"{t['task']}/{t['group']}/seed{t['seed']}"
+        last = last_row(Path(out) / key) or {}
+        rows.append({"trial": key, "state": trial_state(Path(out) / key, t["iterations"]),
+                     "iteration": last.get("iteration", 0), "budget": t["iterations"],
+                     "normalised_return": last.get("normalised_return"), "success_rate": last.get("success_rate")})
+    return rows
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def format_status(rows: list[dict[str, Any]]) -> str:
+    """A fixed-width text table plus a count per state."""
+    width = max([len("trial"), *(len(r["trial"]) for r in rows)])
+    lines = [f"{'trial':<{width}}  {'state':<11}  {'iteration':>11}  {'norm. return':>12}  {'success':>7}"]
+    for r in rows:
+        it = f"{r['iteration']}/{r['budget']}"
+        lines.append(f"{r['trial']:<{width}}  {r['state']:<11}  {it:>11}  {_fmt(r['normalised_return']):>12}  "
+                     f"{_fmt(r['success_rate']):>7}")
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["state"]] = counts.get(r["state"], 0) + 1
+    lines.append(", ".join(f"{n} {s}" for s, n in sorted(counts.items())) + f" (of {len(rows)})")
+    return "\n".join(lines)

@@ -1,0 +1,184 @@
+"""One trial: the ``dexteach train`` command it runs, its state read from files, and its execution.
+
+A trial runs as a subprocess ``python -m dexteach.cli train ...`` (the command a user would type, saved in
+``trial.json``): its thread variables are set before torch and MuJoCo load, its output goes to ``train.log``, a
+crash in native code fails only that process, and the child dies with the Ray worker that started it (Linux
+``PR_SET_PDEATHSIG``), so a killed experiment leaves no orphan writing into the run dir.
+
+Files in a trial dir besides the run's own (config.json, metrics.jsonl, checkpoint.pt, git.txt):
+``trial.json`` (the trial's identity and last command), ``state.json`` (running / failed, attempt, host, pid),
+``train.log`` and, written atomically when the run reached its budget, ``done.json``. The state is decided
+from these files alone: done (done.json covers the budget), running, interrupted (checkpoint or metrics but
+not running), failed, pending (nothing yet).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from dexteach.errors import DexteachError
+from dexteach.experiments.spec import Trial
+
+DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
+KEEP_ON_RESTART = {TRIAL, STATE, LOG}
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON file's content, or None when missing or torn."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def last_row(run_dir: Path) -> dict[str, Any] | None:
+    """The last complete iteration line of ``metrics.jsonl`` (read from the end of the file)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    try:
+        with path.open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - 65536))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and "env_steps" in row:
+            return row
+    return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def trial_state(run_dir: Path, budget: int) -> str:
+    """The state (done, running, interrupted, failed or pending) from the trial dir's files alone."""
+    run_dir = Path(run_dir)
+    done = read_json(run_dir / DONE)
+    if done is not None and int(done.get("iterations", -1)) >= budget:
+        return "done"
+    state = read_json(run_dir / STATE) or {}
+    if state.get("state") == "running":
+        if state.get("host") == socket.gethostname() and not _alive(int(state.get("child") or state.get("pid", 0))):
+            return "interrupted"
+        return "running"
+    if state.get("state") == "failed":
+        return "failed"
+    if (run_dir / "checkpoint.pt").is_file() or (run_dir / "metrics.jsonl").is_file() or done is not None:
+        return "interrupted"
+    return "pending"
+
+
+def train_argv(trial: Trial, run_dir: Path, threads: int) -> list[str]:
+    """The ``dexteach train`` arguments: a fresh start, or ``--resume`` when the dir has a checkpoint."""
+    if (run_dir / "checkpoint.pt").is_file():
+        return ["train", "--resume", str(run_dir), "--iterations", str(trial.iterations), "--no-progress"]
+    argv = ["train", "--task", trial.task, "--method", trial.method, "--preset", trial.preset,
+            "--seed", str(trial.seed), "--iterations", str(trial.iterations), "--num-envs", str(trial.num_envs),
+            "--out", str(run_dir), "--no-progress"]
+    if not trial.tensorboard:
+        argv.append("--no-tensorboard")
+    if trial.demos:
+        argv += ["--demos", trial.demos]
+    if trial.replay_demos:
+        argv += ["--replay-demos", trial.replay_demos]
+    if trial.task != "toy":
+        env = {"nthread": threads, **trial.env}
+        argv += ["--env", *(f"{k}={json.dumps(v)}" for k, v in env.items())]
+    cfg = {"torch_threads": threads, **trial.cfg}
+    argv += ["--cfg", *(f"{k}={json.dumps(v)}" for k, v in cfg.items())]
+    return argv
+
+
+def check_identity(trial: Trial, run_dir: Path) -> None:
+    """Refuse to continue a trial dir that another spec (other task, method, overrides ...) started."""
+    old = read_json(run_dir / TRIAL)
+    if old is None:
+        return
+    new = trial.identity()
+    diff = sorted(k for k in new if old.get("identity", {}).get(k) != new[k])
+    if diff:
+        raise DexteachError(f"{run_dir} was started by a different spec (differs in {', '.join(diff)}); "
+                            "use another --out")
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _fresh_start(run_dir: Path) -> None:
+    """Remove what an attempt killed before its first checkpoint left (at most one checkpoint interval)."""
+    import shutil
+
+    for p in run_dir.iterdir():
+        if p.name in KEEP_ON_RESTART:
+            continue
+        shutil.rmtree(p) if p.is_dir() else p.unlink()
+
+
+def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int) -> dict[str, Any]:
+    """Run (or resume) one trial to its budget; write done.json; raise on failure so Ray retries it."""
+    trial, out = Trial(**trial_data), Path(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if trial_state(out, trial.iterations) == "done":
+        return {"key": trial.key, "state": "skipped"}
+    resume = (out / "checkpoint.pt").is_file()
+    if not resume:
+        _fresh_start(out)
+    argv = train_argv(trial, out, threads)
+    prev = read_json(out / STATE) or {}
+    attempt = int(prev.get("attempt", 0)) + 1
+    _write_json(out / TRIAL, {"identity": trial.identity(), "iterations": trial.iterations,
+                              "command": ["dexteach", *argv]})
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    t0 = time.time()
+    with (out / LOG).open("a") as log:
+        log.write(f"--- attempt {attempt} on {socket.gethostname()}: dexteach {' '.join(argv)}\n")
+        log.flush()
+        child = subprocess.Popen([sys.executable, "-m", "dexteach.cli", *argv], stdout=log,
+                                 stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
+        _write_json(out / STATE, {"state": "running", "attempt": attempt, "host": socket.gethostname(),
+                                  "pid": os.getpid(), "child": child.pid, "resumed": resume, "since": t0})
+        rc = child.wait()
+    row = last_row(out)
+    reached = -1 if row is None else int(row["iteration"])
+    if rc != 0 or reached < trial.iterations:
+        tail = (out / LOG).read_text(errors="replace").strip().splitlines()[-1:] or [""]
+        _write_json(out / STATE, {"state": "failed", "attempt": attempt, "host": socket.gethostname(),
+                                  "exit": rc, "error": tail[0][-300:]})
+        raise RuntimeError(f"{trial.key}: exit {rc} at iteration {reached}: {tail[0][-300:]}")
+    wall = time.time() - t0 + float((read_json(out / DONE) or {}).get("wall_s", 0.0))
+    done = {"iterations": reached, "wall_s": wall, "attempts": attempt, "finished": time.time(),
+            "trial": dataclasses.asdict(trial)}
+    _write_json(out / DONE, done)
+    _write_json(out / STATE, {"state": "done", "attempt": attempt, "host": socket.gethostname()})
+    return {"key": trial.key, "state": "done", "resumed": resume, "wall_s": wall}
