@@ -3,7 +3,8 @@
 A spec names tasks x groups x seeds; a group is a method (``ppo``, ``warm-start``, ``ibc-rl``) or an ablation
 arm (``[arms.NAME]``: a method plus overrides and a label). Every trial is one ``dexteach train`` run in
 ``OUT/<task>/<group>/seed<k>/``. Relative paths (demos, prepare outputs) are relative to the working
-directory; ``{task}`` in a path becomes the task name. `load_spec` raises one-line `DexteachError`s for unknown
+directory; ``{task}`` in a path becomes the task name. ``env`` holds task overrides for every task and, in
+``env.<task>`` tables, for one task. `load_spec` raises one-line `DexteachError`s for unknown
 keys, tasks, methods, bad types and missing demo files, so a bad spec never starts a trial.
 """
 
@@ -215,6 +216,17 @@ def _demo_for(where: str, value: Any, task: str) -> str | None:
     return value.replace("{task}", task)
 
 
+def _env_for(where: str, tables: list[Any], task: str, tasks: list[str]) -> dict[str, Any]:
+    """Task overrides for `task`: keys for every task, then an ``env.<task>`` table's keys."""
+    out: dict[str, Any] = {}
+    for table in tables:
+        _typed(f"{where} env", table, dict, "a table of KEY = VALUE")
+        common = {k: v for k, v in table.items() if not (k in tasks and isinstance(v, dict))}
+        out.update(common)
+        out.update(table.get(task, {}) if isinstance(table.get(task), dict) else {})
+    return out
+
+
 def _task_names() -> list[str]:
     from dexteach.tasks import TASKS
 
@@ -226,8 +238,8 @@ def _budget(where: str, data: dict[str, Any], preset: str) -> dict[str, Any]:
     by = _check_keys(f"{where} [by_preset]", data.get("by_preset", {}), set(PRESET_NAMES))
     over = _check_keys(f"{where} [by_preset.{preset}]", by.get(preset, {}), BUDGET_KEYS)
     out = {k: data.get(k) for k in BUDGET_KEYS}
-    for key in ("env", "cfg"):
-        out[key] = {**_flatten(f"{where} {key}", data.get(key, {})), **_flatten(f"{where} {key}", over.get(key, {}))}
+    out["cfg"] = {**_flatten(f"{where} cfg", data.get("cfg", {})), **_flatten(f"{where} cfg", over.get("cfg", {}))}
+    out["env"] = [data.get("env", {}), over.get("env", {})]
     out["resources"] = {**(data.get("resources") or {}), **(over.get("resources") or {})}
     for key in ("iterations", "num_envs"):
         if key in over:
@@ -299,7 +311,7 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
             "method": method,
             "demos": arm.get("demos", data.get("demos")),
             "replay_demos": arm.get("replay_demos", data.get("replay_demos")),
-            "env": _flatten(f"{aw} env", arm.get("env", {})),
+            "env": arm.get("env", {}),
             "cfg": _flatten(f"{aw} cfg", arm.get("cfg", {})),
             "iterations": arm.get("iterations"),
             "num_envs": arm.get("num_envs"),
@@ -319,7 +331,7 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
     for task in tasks:
         for name, g in groups.items():
             tw = f"{where} {task}/{name}"
-            env = {**budget["env"], **g.get("env", {})}
+            env = _env_for(tw, [*budget["env"], g.get("env", {})], task, tasks)
             cfg = {**budget["cfg"], **g.get("cfg", {})}
             check_cfg(tw, preset, cfg)
             check_env(tw, task, env)

@@ -1,0 +1,215 @@
+"""`dexteach experiment run | status | report` through the CLI, with a local Ray, at tiny budgets.
+
+The grid (toy + open_scissors, ppo + ibc-rl, one seed; the scissors demos come from the spec's prepare step)
+runs once per module; the kill test SIGKILLs the runner after a trial's first checkpoint and runs it again.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+
+from dexteach.cli import main  # noqa: E402
+from dexteach.rl import save_npz, toy_demos  # noqa: E402
+
+GRID = """
+# test grid: two tasks x two methods x one seed
+tasks = ["toy", "open_scissors"]
+methods = ["ppo", "ibc-rl"]
+seeds = [0]
+iterations = 4
+num_envs = 4
+demos = {{ toy = "{root}/toy.npz", open_scissors = "{root}/demos/open_scissors.hdf5" }}
+cfg = {{ ppo = {{ num_steps = 16 }}, log = {{ save_interval = 2 }} }}
+env = {{ open_scissors = {{ max_episode_steps = 8 }} }}
+
+[resources]
+num_cpus = 1
+max_retries = 0
+
+[[prepare]]
+creates = "{root}/demos/open_scissors.hdf5"
+run = "demos synth --task open_scissors --count 1 --out {{creates}}"
+"""
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "dexteach.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def iterations(run_dir: Path) -> list[int]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [r["iteration"] for r in rows if "env_steps" in r]
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    root = tmp_path_factory.mktemp("grid")
+    save_npz(root / "toy.npz", toy_demos(3, max_episode_steps=50))
+    spec = root / "grid.toml"
+    spec.write_text(GRID.format(root=root))
+    out = root / "out"
+    t0 = time.monotonic()
+    proc = cli("experiment", "run", spec, "--out", out, "--max-parallel", 2)
+    return root, spec, out, proc, time.monotonic() - t0
+
+
+TRIALS = ["toy/ppo/seed0", "toy/ibc-rl/seed0", "open_scissors/ppo/seed0", "open_scissors/ibc-rl/seed0"]
+
+
+def test_grid_all_trials_finish(grid):
+    root, _, out, proc, _ = grid
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (root / "demos" / "open_scissors.hdf5").is_file()  # made by the prepare step
+    for key in TRIALS:
+        run = out / key
+        assert json.loads((run / "done.json").read_text())["iterations"] == 4
+        assert iterations(run) == [1, 2, 3, 4]
+        assert (run / "git.txt").is_file() and (run / "checkpoint.pt").is_file()
+        assert f"{key}: done" in proc.stderr
+    # thread counts come from the trial's CPU allotment (1)
+    cfg = json.loads((out / "open_scissors/ppo/seed0/config.json").read_text())
+    assert cfg["torch_threads"] == 1 and cfg["env_kwargs"]["nthread"] == 1
+    assert cfg["env_kwargs"]["max_episode_steps"] == 8 and cfg["ppo"]["num_steps"] == 16
+    run_json = json.loads((out / "open_scissors/ibc-rl/seed0/run.json").read_text())
+    assert run_json["demos"].endswith("open_scissors.hdf5")
+    assert json.loads((out / "open_scissors/ppo/seed0/run.json").read_text())["demos"] is None
+    assert "4/4 trials done" in proc.stderr
+
+
+def test_status_table_from_files(grid):
+    _, _, out, _, _ = grid
+    proc = cli("experiment", "status", out)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].split()[:2] == ["trial", "state"]
+    for key in TRIALS:
+        row = next(line for line in lines if line.startswith(key + " "))
+        assert row.split()[1:3] == ["done", "4/4"]
+    scissors = next(line for line in lines if line.startswith("open_scissors/ppo/seed0"))
+    last = [json.loads(x) for x in (out / "open_scissors/ppo/seed0/metrics.jsonl").read_text().splitlines()][-1]
+    assert scissors.split()[3] == f"{last['normalised_return']:.3f}"
+    assert lines[-1] == "4 done (of 4)"
+
+
+def test_report_renders_figure_and_table(grid, tmp_path):
+    _, _, out, _, _ = grid
+    assert main(["experiment", "report", str(out), "--out", str(tmp_path / "rep")]) == 0
+    png, md = tmp_path / "rep" / "grid.png", (tmp_path / "rep" / "report.md").read_text()
+    assert png.stat().st_size > 10_000
+    assert "| group | seeds | final norm. return | its to 50 % | its to 80 % | ratio to ppo (80 %)" in md
+    assert "## open_scissors" in md and "## toy" in md and "| ibc-rl | 1 |" in md
+    assert "**open_scissors**. Thesis Fig. 6" in md  # the comparison paragraph
+
+
+def test_finished_trials_are_skipped_on_rerun(grid):
+    _, spec, out, _, _ = grid
+    done_before = {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS}
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 trials, 4 already done, 0 to run" in proc.stderr
+    assert {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS} == done_before
+    for key in TRIALS:
+        assert (out / key / "train.log").read_text().count("--- attempt") == 1
+
+
+KILL = """
+tasks = ["toy"]
+methods = ["ppo"]
+seeds = [0]
+iterations = 60
+num_envs = 8
+cfg = { log = { save_interval = 2 } }
+"""
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("kill")
+    spec, out = root / "kill.toml", root / "out"
+    spec.write_text(KILL)
+    run = out / "toy/ppo/seed0"
+    first = subprocess.Popen([sys.executable, "-m", "dexteach.cli", "experiment", "run", str(spec), "--out", str(out)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not (run / "checkpoint.pt").is_file() and time.monotonic() < deadline and first.poll() is None:
+        time.sleep(0.2)
+    assert first.poll() is None, "the first run ended before it could be killed"
+    os.kill(first.pid, signal.SIGKILL)
+    first.wait()
+    time.sleep(3)  # the Ray worker notices its driver's death; the trial's child dies with it
+    at_kill = iterations(run)
+    second = cli("experiment", "run", spec, "--out", out)
+    return run, at_kill, second
+
+
+def test_killed_trial_resumes_from_its_checkpoint(killed):
+    run, at_kill, second = killed
+    assert 0 < len(at_kill) < 60 and not (run / "done.json").exists()
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "(was interrupted)" in second.stderr and "resumed from its checkpoint" in second.stderr
+    log = (run / "train.log").read_text()
+    assert log.count("--- attempt") == 2 and "train --resume" in log.split("--- attempt 2")[1]
+    its = iterations(run)
+    assert its[-1] == 60 and set(its) == set(range(1, 61))
+    assert json.loads((run / "done.json").read_text())["iterations"] == 60
+
+
+@pytest.mark.xfail(strict=False, reason="needs helper 'resume': metrics.jsonl truncated to the checkpoint on resume")
+def test_resumed_metrics_have_each_iteration_once(killed):
+    run, _, _ = killed
+    assert iterations(run) == list(range(1, 61))
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ('tasks = ["open_scisors"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n',
+         "unknown task 'open_scisors'"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\nbudget = 3\n',
+         "unknown key 'budget'"),
+        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\nseeds = 1\niterations = 2\nnum_envs = 4\ndemos = "nope.npz:0,2"\n',
+         "demo file not found: nope.npz"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = "2"\nnum_envs = 4\n',
+         "iterations must be a positive int"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\ncfg = { bc = { epoch = 3 } }\n',
+         "unknown training config key 'bc.epoch'"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\ncfg = { bc = { epochs = 1.5 } }\n',
+         "bc.epochs = 1.5 does not fit its type int"),
+        ('tasks = ["toy"]\nmethods = ["ppo", "dqn"]\nseeds = 1\niterations = 2\nnum_envs = 4\n', "unknown method 'dqn'"),
+        ('tasks = ["open_scissors"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n'
+         'env = { rewrd = "thesis" }\n', "unknown config key 'rewrd'"),
+        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\nseeds = 1\niterations = 2\nnum_envs = 4\n', "needs demos"),
+        ('tasks = ["toy"]\nseeds = 1\niterations = 2\nnum_envs = 4\n[arms.a]\nmethod = "ppo"\nlr = 1\n',
+         "[arms.a]: unknown key 'lr'"),
+    ],
+)
+def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(body)
+    assert main(["experiment", "run", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("dexteach experiment run: error: ")
+    assert message in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_spec_cli_one_line(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text('tasks = ["toy", "close_dor"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n')
+    proc = cli("experiment", "run", spec, "--out", tmp_path / "out")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "unknown task 'close_dor'" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_status_of_a_non_experiment_dir(tmp_path, capsys):
+    assert main(["experiment", "status", str(tmp_path)]) == 2
+    assert "is not an experiment dir" in capsys.readouterr().err
