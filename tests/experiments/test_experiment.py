@@ -146,14 +146,14 @@ def killed(tmp_path_factory):
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
     time.sleep(3)  # the Ray worker notices its driver's death; the trial's child dies with it
-    at_kill = iterations(run)
+    at_kill, done_at_kill = iterations(run), (run / "done.json").exists()
     second = cli("experiment", "run", spec, "--out", out)
-    return run, at_kill, second
+    return run, at_kill, done_at_kill, second
 
 
 def test_killed_trial_resumes_from_its_checkpoint(killed):
-    run, at_kill, second = killed
-    assert 0 < len(at_kill) < 60 and not (run / "done.json").exists()
+    run, at_kill, done_at_kill, second = killed
+    assert 0 < len(at_kill) < 60 and not done_at_kill
     assert second.returncode == 0, second.stderr[-2000:]
     assert "(was interrupted)" in second.stderr and "resumed from its checkpoint" in second.stderr
     log = (run / "train.log").read_text()
@@ -165,31 +165,30 @@ def test_killed_trial_resumes_from_its_checkpoint(killed):
 
 @pytest.mark.xfail(strict=False, reason="needs helper 'resume': metrics.jsonl truncated to the checkpoint on resume")
 def test_resumed_metrics_have_each_iteration_once(killed):
-    run, _, _ = killed
+    run = killed[0]
     assert iterations(run) == list(range(1, 61))
+
+
+BASE = 'seeds = 1\niterations = 2\nnum_envs = 4\n'
 
 
 @pytest.mark.parametrize(
     "body, message",
     [
-        ('tasks = ["open_scisors"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n',
-         "unknown task 'open_scisors'"),
-        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\nbudget = 3\n',
-         "unknown key 'budget'"),
-        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\nseeds = 1\niterations = 2\nnum_envs = 4\ndemos = "nope.npz:0,2"\n',
-         "demo file not found: nope.npz"),
+        ('tasks = ["open_scisors"]\nmethods = ["ppo"]\n' + BASE, "unknown task 'open_scisors'"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\nbudget = 3\n' + BASE, "unknown key 'budget'"),
+        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\ndemos = "nope.npz:0,2"\n' + BASE, "demo file not found: nope.npz"),
         ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = "2"\nnum_envs = 4\n',
-         "iterations must be a positive int"),
-        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\ncfg = { bc = { epoch = 3 } }\n',
+         "iterations: must be a positive int, got '2'"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\ncfg = { bc = { epoch = 3 } }\n' + BASE,
          "unknown training config key 'bc.epoch'"),
-        ('tasks = ["toy"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\ncfg = { bc = { epochs = 1.5 } }\n',
+        ('tasks = ["toy"]\nmethods = ["ppo"]\ncfg = { bc = { epochs = 1.5 } }\n' + BASE,
          "bc.epochs = 1.5 does not fit its type int"),
-        ('tasks = ["toy"]\nmethods = ["ppo", "dqn"]\nseeds = 1\niterations = 2\nnum_envs = 4\n', "unknown method 'dqn'"),
-        ('tasks = ["open_scissors"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n'
-         'env = { rewrd = "thesis" }\n', "unknown config key 'rewrd'"),
-        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\nseeds = 1\niterations = 2\nnum_envs = 4\n', "needs demos"),
-        ('tasks = ["toy"]\nseeds = 1\niterations = 2\nnum_envs = 4\n[arms.a]\nmethod = "ppo"\nlr = 1\n',
-         "[arms.a]: unknown key 'lr'"),
+        ('tasks = ["toy"]\nmethods = ["ppo", "dqn"]\n' + BASE, "unknown method 'dqn'"),
+        ('tasks = ["open_scissors"]\nmethods = ["ppo"]\nenv = { rewrd = "thesis" }\n' + BASE,
+         "unknown config key 'rewrd'"),
+        ('tasks = ["toy"]\nmethods = ["ibc-rl"]\n' + BASE, "needs demos"),
+        ('tasks = ["toy"]\n' + BASE + '[arms.a]\nmethod = "ppo"\nlr = 1\n', "[arms.a]: unknown key 'lr'"),
     ],
 )
 def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):

@@ -3,7 +3,8 @@
 A spec names tasks x groups x seeds; a group is a method (``ppo``, ``warm-start``, ``ibc-rl``) or an ablation
 arm (``[arms.NAME]``: a method plus overrides and a label). Every trial is one ``dexteach train`` run in
 ``OUT/<task>/<group>/seed<k>/``. Relative paths (demos, prepare outputs) are relative to the working
-directory; ``{task}`` in a path becomes the task name. ``env`` holds task overrides for every task and, in
+directory; ``{task}`` in a path becomes the task name and ``{seed}`` the seed (``demos.hdf5:{seed}``: seed k
+learns from demo k alone, as Fig. 11's single-demo curve). ``env`` holds task overrides for every task and, in
 ``env.<task>`` tables, for one task. `load_spec` raises one-line `DexteachError`s for unknown
 keys, tasks, methods, bad types and missing demo files, so a bad spec never starts a trial.
 """
@@ -27,7 +28,7 @@ TOP_KEYS = {
     "replay_demos", "env", "cfg", "resources", "arms", "by_preset", "prepare", "tensorboard",
 }
 ARM_KEYS = {"label", "method", "demos", "replay_demos", "env", "cfg", "iterations", "num_envs"}
-BUDGET_KEYS = {"iterations", "num_envs", "env", "cfg", "resources"}
+BUDGET_KEYS = {"iterations", "num_envs", "env", "cfg", "resources", "arms"}
 RESOURCE_KEYS = {"num_cpus", "num_gpus", "max_retries"}
 PREPARE_KEYS = {"creates", "run", "needs"}
 
@@ -241,6 +242,7 @@ def _budget(where: str, data: dict[str, Any], preset: str) -> dict[str, Any]:
     out["cfg"] = {**_flatten(f"{where} cfg", data.get("cfg", {})), **_flatten(f"{where} cfg", over.get("cfg", {}))}
     out["env"] = [data.get("env", {}), over.get("env", {})]
     out["resources"] = {**(data.get("resources") or {}), **(over.get("resources") or {})}
+    out["arms"] = over.get("arms", {})
     for key in ("iterations", "num_envs"):
         if key in over:
             out[key] = over[key]
@@ -299,9 +301,16 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
         for m in methods
     }
     arms = _typed(f"{where} arms", data.get("arms", {}), dict, "a table of [arms.NAME] tables")
+    arm_over = _typed(f"{where} [by_preset.{preset}.arms]", budget["arms"] or {}, dict, "a table of arm tables")
+    for name in arm_over:
+        if name not in arms:
+            _fail(where, f"[by_preset.{preset}.arms.{name}] names no arm; arms: {', '.join(arms) or 'none'}")
     for name, arm in arms.items():
         aw = f"{where} [arms.{name}]"
         _check_keys(aw, arm, ARM_KEYS)
+        over = _check_keys(f"{where} [by_preset.{preset}.arms.{name}]", arm_over.get(name, {}), ARM_KEYS - {"label"})
+        arm = {**arm, **{k: v for k, v in over.items() if k != "cfg"},
+               "cfg": {**_flatten(f"{aw} cfg", arm.get("cfg", {})), **_flatten(f"{aw} cfg", over.get("cfg", {}))}}
         if name in groups or "/" in name or not name:
             _fail(aw, "an arm's name must be new (not a method) and a plain folder name")
         method = arm.get("method", "ibc-rl")
@@ -345,14 +354,15 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
             waits = cfg.get("curriculum.on_missing_demos", "wait") == "wait"
             if g["method"] != "ppo" and demos is None and waits:
                 _fail(tw, f"method {g['method']} needs demos (set 'demos' or cfg curriculum.on_missing_demos)")
-            for p in (demos, replay):
-                if check_files and p is not None and not demo_file(p).exists():
-                    made = [s for s in prepare if s.creates.replace("{task}", task) == str(demo_file(p))]
-                    if not made:
-                        _fail(tw, f"demo file not found: {demo_file(p)}")
             for seed in seeds:
-                trials.append(Trial(task, name, g["label"], g["method"], seed, preset, iters, n_envs, demos,
-                                    replay, env, cfg, tensorboard))
+                d, r = (None if p is None else p.replace("{seed}", str(seed)) for p in (demos, replay))
+                for p in (d, r):
+                    if check_files and p is not None and not demo_file(p).exists():
+                        made = [s for s in prepare if s.creates.replace("{task}", task) == str(demo_file(p))]
+                        if not made:
+                            _fail(tw, f"demo file not found: {demo_file(p)}")
+                trials.append(Trial(task, name, g["label"], g["method"], seed, preset, iters, n_envs, d, r, env,
+                                    cfg, tensorboard))
     name = _typed(f"{where} name", data.get("name", path.stem), str, "a string")
     title = _typed(f"{where} title", data.get("title", name), str, "a string")
     figure = _typed(f"{where} figure", data.get("figure", ""), str, "a string")
