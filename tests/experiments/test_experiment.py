@@ -212,3 +212,20 @@ def test_bad_spec_cli_one_line(tmp_path):
 def test_status_of_a_non_experiment_dir(tmp_path, capsys):
     assert main(["experiment", "status", str(tmp_path)]) == 2
     assert "is not an experiment dir" in capsys.readouterr().err
+
+
+def test_core_imports_without_ray_and_run_says_how_to_install_it(tmp_path):
+    save_npz(tmp_path / "toy.npz", toy_demos(2))
+    spec = tmp_path / "s.toml"
+    spec.write_text('tasks = ["toy"]\nmethods = ["ppo"]\n' + BASE)
+    code = (
+        "import sys; sys.modules['ray'] = None\n"  # as if Ray were not installed
+        "import dexteach, dexteach.experiments, dexteach.experiments.report, dexteach.commands.experiment\n"
+        "from dexteach.cli import main\n"
+        f"sys.exit(main(['experiment', 'run', {str(spec)!r}, '--out', {str(tmp_path / 'out')!r}]))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    err = [line for line in proc.stderr.splitlines() if line.startswith("dexteach")]
+    assert err == [line for line in err if "needs Ray: pip install 'dexteach[cluster]'" in line] and len(err) == 1
+    assert not (tmp_path / "out").exists()

@@ -126,9 +126,12 @@ class _Progress:
 def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parallel: int | None = None,
                    poll_s: float = 1.0) -> int:
     """Run every unfinished trial of `spec` into `out`; return 0 when all are done, 1 if any failed."""
-    out.mkdir(parents=True, exist_ok=True)
     for t in spec.trials:
         check_identity(t, out / t.key)
+    ray = None
+    if any(trial_state(out / t.key, t.iterations) != "done" for t in spec.trials):
+        ray = import_ray()  # before anything is written or prepared
+    out.mkdir(parents=True, exist_ok=True)
     lock = (out / ".runner.lock").open("w")
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -143,7 +146,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
           f"-> {out}", file=sys.stderr, flush=True)
     if not todo:
         return 0
-    ray = import_ray()
+    ray = ray or import_ray()
     threads = spec.resources.num_cpus
     if address:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)

@@ -1,0 +1,52 @@
+"""The shipped specs experiments/fig5..fig12.toml: valid in both presets, cite their figure, sane commands."""
+
+import shlex
+from pathlib import Path
+
+import pytest
+import tyro
+
+from dexteach.cli import COMMANDS, _resolve
+from dexteach.experiments.spec import load_spec
+
+SPECS = Path(__file__).resolve().parents[2] / "experiments"
+
+
+@pytest.mark.parametrize("fig, trials", [(5, 15), (6, 15), (7, 15), (8, 15), (9, 20), (10, 40), (11, 12), (12, 20)])
+@pytest.mark.parametrize("preset", ["small", "thesis"])
+def test_spec_validates_and_cites_its_figure(fig, trials, preset):
+    path = SPECS / f"fig{fig}.toml"
+    assert path.read_text().startswith(f"# Fig. {fig} ")
+    spec = load_spec(path, preset)
+    assert len(spec.trials) == trials and spec.preset == preset
+    if fig <= 8:
+        assert list(spec.groups) == ["ppo", "warm-start", "ibc-rl"] and len({t.seed for t in spec.trials}) == 5
+    budgets = {t.iterations for t in spec.trials}
+    assert max(budgets) <= 2000 if preset == "small" else min(budgets) >= 3200
+    assert {t.num_envs for t in spec.trials} == ({64} if preset == "small" else {512})
+
+
+@pytest.mark.parametrize("fig", range(5, 13))
+def test_prepare_commands_parse_as_dexteach_commands(fig):
+    import importlib
+
+    spec = load_spec(SPECS / f"fig{fig}.toml")
+    for step in spec.prepare:
+        argv = shlex.split(step.run.replace("{task}", spec.tasks[0]).replace("{creates}", "x.hdf5"))
+        words, rest = _resolve(argv)
+        mod, name = COMMANDS[words].split(":")
+        cmd = tyro.cli(getattr(importlib.import_module(mod), name), args=rest)
+        assert str(cmd.out) == "x.hdf5"
+
+
+def test_fig10_noise_levels_and_fig12_marks():
+    fig10 = load_spec(SPECS / "fig10.toml")
+    noise = sorted({s.run.split("--action-noise ")[1].split()[0] for s in fig10.prepare})
+    assert noise == ["0.0", "0.1", "0.2", "0.3"]  # n x 0.1 (docs/experiments.md)
+    small, thesis = load_spec(SPECS / "fig12.toml", "small"), load_spec(SPECS / "fig12.toml", "thesis")
+    marks = {t.group: t.cfg["stuck.replay_at"] for t in thesis.trials}
+    assert marks == {"perfect_whole": [1300, 2200], "human_whole_a": [2000], "human_whole_b": [2400],
+                     "human_subtask": [2800]}
+    assert {t.group: t.cfg["stuck.replay_at"] for t in small.trials}["perfect_whole"] == [650, 1100]
+    fig11 = load_spec(SPECS / "fig11.toml")
+    assert [t.demos.rsplit(":", 1)[1] for t in fig11.trials if t.group == "one"] == ["0", "1", "2", "3", "4", "5"]
