@@ -188,7 +188,7 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
     by = {g.name: g for g in groups}
     ibc, ppo = by.get("ibc-rl"), by.get("ppo")
     if ibc is None or ppo is None or not ibc.curves or not ppo.curves:
-        return f"**{task}**. Thesis {claim} Not comparable here: this experiment lacks ibc-rl or ppo runs."
+        return None  # an ablation: see compare_ablation
     f_ibc, f_ppo = float(np.nanmean(ibc.finals)), float(np.nanmean(ppo.finals))
     i80, p80 = ibc.mean_reach(0.8), ppo.mean_reach(0.8)
     i50, p50 = ibc.mean_reach(0.5), ppo.mean_reach(0.5)
@@ -216,6 +216,44 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
             verdict = (f"early ratio (50 %) {i50 / p50:.2f}: " + (
                 "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
     return f"**{task}**. Thesis {claim} {ours} Verdict: {verdict}"
+
+
+def _final(by: dict[str, GroupStats], name: str) -> float:
+    g = by.get(name)
+    return math.nan if g is None or not g.finals else float(np.nanmean(g.finals))
+
+
+def _order(by: dict[str, GroupStats], names: list[str]) -> str:
+    finals = [_final(by, n) for n in names]
+    if any(math.isnan(f) for f in finals):
+        return "cannot be checked: some arms have no data."
+    shown = ", ".join(f"{by[n].label} {f:.3f}" for n, f in zip(names, finals, strict=True))
+    ok = all(a >= b for a, b in zip(finals, finals[1:], strict=False))
+    return f"final {shown}: " + ("agrees (in that order)." if ok else "differs (not in that order).")
+
+
+# The thesis's statements about the ablations (Sec. V.B), keyed by spec name: (claim, the arms whose final
+# normalised return should come in decreasing order).
+ABLATION_CLAIMS = {
+    "fig9": ("Fig. 9: subtask demos (switch after 300) end above a warm start on entire-task demos.",
+             ["subtask", "warm_whole"]),
+    "fig10": ("Fig. 10: the more noise on the expert demos, the less they help (n = 0 best, n = 3 helpless).",
+              ["n0", "n1", "n2", "n3"]),
+    "fig11": ("Fig. 11: six human demos beat a single one, even the best, and vary less.", ["six", "one"]),
+    "fig12": ("Fig. 12: replaying subtask demos corrupts learning less than replaying entire-task human demos.",
+              ["human_subtask", "human_whole_a"]),
+}
+
+
+def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | None:
+    """The ablation claim of spec `name` on `task`, with the final-value order as the verdict."""
+    if name not in ABLATION_CLAIMS:
+        return None
+    claim, names = ABLATION_CLAIMS[name]
+    by = {g.name: g for g in groups}
+    if not all(n in by for n in names):
+        return None
+    return f"**{task}**. Thesis {claim} Verdict on final normalised return: {_order(by, names)}"
 
 
 def _it(x: float | None) -> str:
@@ -255,7 +293,7 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
             lines.append(f"| {g.label} | {len(g.curves)} | {_mean_std(g.finals)} | {_reach_cell(g.reach[0.5])} | "
                          f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} |")
         lines.append("")
-        note = compare(task, groups, bests[task])
+        note = compare(task, groups, bests[task]) or compare_ablation(exp["name"], task, groups)
         if note:
             notes.append(note)
     if notes:
@@ -263,7 +301,8 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
                   "The thesis's budgets are 4000-6000 iterations of its `thesis` preset; iteration counts of other "
                   "presets or budgets compare only as ratios. The verdicts use a fixed rule: faster = ratio of "
                   "mean iterations to 80 % <= 0.75; little early gain = ratio at 50 % >= 0.75; only IBC-RL "
-                  "learns = every IBC-RL seed reaches 50 % and not every PPO seed does.", ""]
+                  "learns = every IBC-RL seed reaches 50 % and not every PPO seed does; ablations: the arms' "
+                  "mean final values come in the stated order.", ""]
         lines += [n + "\n" for n in notes]
     md = report_dir / "report.md"
     tmp = md.with_name(".report.md.tmp")

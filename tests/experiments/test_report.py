@@ -1,0 +1,64 @@
+"""Report maths on hand-written metrics.jsonl files: finals, iterations to 50 % / 80 %, not reached, ratios."""
+
+import json
+
+import numpy as np
+
+from dexteach.cli import main
+from dexteach.experiments.report import final_value, first_reach
+
+CURVES = {  # group -> seed -> normalised return per iteration (budget 20)
+    "ibc-rl": {0: [0.1] * 4 + [0.5] * 4 + [0.9] * 12, 1: [None] + [0.1] * 5 + [0.5] * 4 + [0.7] * 10},
+    "ppo": {0: [0.2] * 10 + [0.45] * 10, 1: [0.2] * 20},
+}
+
+
+def write_experiment(root, task="open_scissors"):
+    trials = []
+    for group, seeds in CURVES.items():
+        for seed, values in seeds.items():
+            run = root / task / group / f"seed{seed}"
+            run.mkdir(parents=True)
+            rows = []
+            for it, v in enumerate(values, start=1):
+                events = [{"iteration": 4, "event": "subtask_switch"}] if (group, seed, it) == ("ibc-rl", 0, 4) else []
+                rows.append({"iteration": it, "env_steps": it * 512, "normalised_return": v,
+                             "success_rate": 0.5 * seed, "events": events})
+            (run / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+            trials.append({"task": task, "group": group, "seed": seed, "iterations": 20})
+    (root / "experiment.json").write_text(json.dumps({
+        "name": "hand", "title": "hand-made", "figure": "", "preset": "small", "tasks": [task],
+        "groups": {"ppo": "ppo", "ibc-rl": "ibc-rl"}, "trials": trials}))
+
+
+def test_final_and_first_reach_by_hand():
+    v = np.array([np.nan, 0.1, 0.5, 0.5] + [0.7] * 16)
+    assert first_reach(v, 0.5) == 3 and first_reach(v, 0.71) is None
+    assert final_value(v) == 0.7  # last 5 % of 20 = 1 value
+    assert abs(final_value(np.array([0.0] * 30 + [1.0, 0.5])) - 0.75) < 1e-12  # round(1.6) = 2 values
+    assert np.isnan(final_value(np.full(5, np.nan)))
+
+
+def test_report_table_against_hand_computed_numbers(tmp_path, capsys):
+    write_experiment(tmp_path)
+    assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    md = (tmp_path / "rep" / "report.md").read_text()
+    # best final = mean(0.9, 0.7) = 0.8 -> levels 0.4 and 0.64
+    assert "Best final normalised return: 0.800." in md
+    assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | n/a | 0.250 ± 0.250 |" in md
+    assert "| ppo | 2 | 0.325 ± 0.125 | 11 (1/2) | not reached | n/a | 0.250 ± 0.250 |" in md
+    assert "not every seed of both methods reached 80 %" in md  # no ratio from partial reaches
+    assert (tmp_path / "rep" / "hand.png").stat().st_size > 10_000
+
+
+def test_ratio_when_every_seed_reaches(tmp_path):
+    CURVES["ppo"] = {0: [0.1] * 15 + [0.8] * 5, 1: [0.1] * 13 + [0.8] * 7}  # 80 % of 0.8 at 16 and 14
+    try:
+        write_experiment(tmp_path)
+        assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    finally:
+        CURVES["ppo"] = {0: [0.2] * 10 + [0.45] * 10, 1: [0.2] * 20}
+    md = (tmp_path / "rep" / "report.md").read_text()
+    # ibc-rl 10 vs ppo 15 iterations to 0.64 -> ratio 0.67 <= 0.75: agrees
+    assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | 0.67 |" in md
+    assert "ratio 0.67: agrees (IBC-RL clearly faster)." in md
