@@ -6,10 +6,11 @@ what the run dir already does. Core tasks give what is needed: placement by CPU 
 machine or a cluster, re-execution of a failed or lost trial (``max_retries`` with ``retry_exceptions``), and
 nothing else to keep in sync. Each attempt looks at its run dir, so a retry resumes from the last checkpoint.
 
-Locally ``ray.init(num_cpus=os.cpu_count())``; ``--address`` joins a running cluster (the experiment dir must
-then be on storage every node sees). ``--max-parallel`` caps how many trials are in flight. The driver prints
-one line per trial state change (polling the trial dirs' state files) and a tqdm bar over iterations, whose ETA
-uses this session's rate. Ray is an optional extra (``pip install dexteach[cluster]``).
+Locally ``ray.init(num_cpus=<CPUs this process may use>)``; ``--address`` joins a running cluster (the
+experiment dir must then be on storage every node sees). ``--max-parallel`` caps how many trials are in flight.
+The driver prints one line per trial state change (polling the trial dirs' state files) and, on a terminal, a
+tqdm bar over iterations; the ETA uses this session's rate. Ray is an optional extra
+(``pip install dexteach[cluster]``).
 """
 
 from __future__ import annotations
@@ -40,6 +41,14 @@ def import_ray() -> Any:
         raise DexteachError("dexteach experiment run needs Ray: pip install 'dexteach[cluster]' "
                             f"(or pip install 'ray>=2.40'); import failed: {exc}") from exc
     return ray
+
+
+def _usable_cpus() -> int:
+    """The CPUs this process may use (its affinity mask), not every CPU of the host."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def prepare(spec: Spec) -> None:
@@ -151,7 +160,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     if address:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     else:
-        ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, log_to_driver=False)
+        ray.init(num_cpus=_usable_cpus(), include_dashboard=False, log_to_driver=False)
     task = ray.remote(run_trial).options(num_cpus=threads, num_gpus=spec.resources.num_gpus,
                                          max_retries=spec.resources.max_retries, retry_exceptions=True)
     cap = max_parallel or len(todo)
