@@ -12,12 +12,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("ray")
 
 from dexteach.cli import main  # noqa: E402
-from dexteach.rl import save_npz, toy_demos  # noqa: E402
+from dexteach.rl import ArrayDemos, save_npz, toy_demos  # noqa: E402
 
 GRID = """
 # test grid: two tasks x two methods x one seed
@@ -122,12 +123,16 @@ def test_finished_trials_are_skipped_on_rerun(grid):
 
 
 KILL = """
+# ppo is killed mid-way; ibc-rl's demos do not fit the toy env, so it fails (Ray retries it once)
 tasks = ["toy"]
-methods = ["ppo"]
+methods = ["ppo", "ibc-rl"]
 seeds = [0]
 iterations = 60
 num_envs = 8
-cfg = { log = { save_interval = 2 } }
+demos = "{bad}"
+cfg = {{ log = {{ save_interval = 2 }} }}
+[resources]
+max_retries = 1
 """
 
 
@@ -135,32 +140,54 @@ cfg = { log = { save_interval = 2 } }
 def killed(tmp_path_factory):
     root = tmp_path_factory.mktemp("kill")
     spec, out = root / "kill.toml", root / "out"
-    spec.write_text(KILL)
+    save_npz(root / "bad.npz", ArrayDemos(np.zeros((3, 7)), np.zeros((3, 2)), np.zeros(3), np.zeros(3), task="toy"))
+    spec.write_text(KILL.format(bad=root / "bad.npz"))
     run = out / "toy/ppo/seed0"
     first = subprocess.Popen([sys.executable, "-m", "dexteach.cli", "experiment", "run", str(spec), "--out", str(out)],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.monotonic() + 120
-    while not (run / "checkpoint.pt").is_file() and time.monotonic() < deadline and first.poll() is None:
-        time.sleep(0.2)
+    deadline = time.monotonic() + 180
+    # kill after the first checkpoint (iteration 2) and at least one more iteration, which the kill may lose
+    while time.monotonic() < deadline and first.poll() is None:
+        if (run / "checkpoint.pt").is_file() and (run / "metrics.jsonl").is_file() and len(iterations(run)) >= 3:
+            break
+        time.sleep(0.1)
     assert first.poll() is None, "the first run ended before it could be killed"
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
     time.sleep(3)  # the Ray worker notices its driver's death; the trial's child dies with it
     at_kill, done_at_kill = iterations(run), (run / "done.json").exists()
     second = cli("experiment", "run", spec, "--out", out)
-    return run, at_kill, done_at_kill, second
+    status = cli("experiment", "status", out)
+    return run, at_kill, done_at_kill, second, status
 
 
 def test_killed_trial_resumes_from_its_checkpoint(killed):
-    run, at_kill, done_at_kill, second = killed
-    assert 0 < len(at_kill) < 60 and not done_at_kill
-    assert second.returncode == 0, second.stderr[-2000:]
+    run, at_kill, done_at_kill, second, status = killed
+    assert 3 <= len(at_kill) < 60 and not done_at_kill
     assert "(was interrupted)" in second.stderr and "resumed from its checkpoint" in second.stderr
+    assert "toy/ppo/seed0: done" in second.stderr
     log = (run / "train.log").read_text()
     assert log.count("--- attempt") == 2 and "train --resume" in log.split("--- attempt 2")[1]
     its = iterations(run)
     assert its[-1] == 60 and set(its) == set(range(1, 61))
     assert json.loads((run / "done.json").read_text())["iterations"] == 60
+    row = next(line for line in status.stdout.splitlines() if line.startswith("toy/ppo/seed0 "))
+    assert row.split()[1:3] == ["done", "60/60"]
+
+
+def test_failing_trial_is_retried_by_ray_then_reported_failed(killed):
+    run, _, _, second, status = killed
+    assert second.returncode == 1
+    bad = run.parent.parent / "ibc-rl" / "seed0"
+    second_run_attempts = (bad / "train.log").read_text().count("--- attempt")
+    assert second_run_attempts >= 2  # max_retries = 1: two attempts in the second run alone (more in the first)
+    assert json.loads((bad / "state.json").read_text())["state"] == "failed"
+    assert not (bad / "done.json").exists()
+    failed_line = next(line for line in second.stderr.splitlines() if "toy/ibc-rl/seed0: failed" in line)
+    assert "obs_dim 7 != env obs_dim 10" in failed_line
+    assert "1 of 2 trials done, 1 failed (re-run the same command to retry them)" in second.stderr
+    row = next(line for line in status.stdout.splitlines() if line.startswith("toy/ibc-rl/seed0 "))
+    assert row.split()[1] == "failed"
 
 
 @pytest.mark.xfail(strict=False, reason="needs helper 'resume': metrics.jsonl truncated to the checkpoint on resume")
