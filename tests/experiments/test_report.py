@@ -47,7 +47,9 @@ def test_report_table_against_hand_computed_numbers(tmp_path, capsys):
     assert "Best final normalised return: 0.800." in md
     assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | n/a | 0.250 ± 0.250 |" in md
     assert "| ppo | 2 | 0.325 ± 0.125 | 11 (1/2) | not reached | n/a | 0.250 ± 0.250 |" in md
-    assert "not every seed of both methods reached 80 %" in md  # no ratio from partial reaches
+    # no ratio from partial reaches, only a bound: ibc-rl 10 iterations, ppo > budget 20
+    assert "iterations to 80 %: ibc-rl 10, ppo not reached by every seed; to 50 %: ibc-rl 6" in md
+    assert "Verdict: ratio below 0.50 (not every PPO seed reached 80 % within 20): agrees" in md
     assert (tmp_path / "rep" / "hand.png").stat().st_size > 10_000
 
 

@@ -192,10 +192,15 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
     f_ibc, f_ppo = float(np.nanmean(ibc.finals)), float(np.nanmean(ppo.finals))
     i80, p80 = ibc.mean_reach(0.8), ppo.mean_reach(0.8)
     i50, p50 = ibc.mean_reach(0.5), ppo.mean_reach(0.5)
-    ours = (f"Here (best final {best:.3f}): final ibc-rl {f_ibc:.3f} vs ppo {f_ppo:.3f}; 80 % reached at "
-            f"{_it(i80)} vs {_it(p80)} iterations, 50 % at {_it(i50)} vs {_it(p50)}.")
+    ours = (f"Here (best final {best:.3f}): final ibc-rl {f_ibc:.3f} vs ppo {f_ppo:.3f}; iterations to 80 %: "
+            f"ibc-rl {_it(i80)}, ppo {_it(p80)}; to 50 %: ibc-rl {_it(i50)}, ppo {_it(p50)}.")
+    budget = len(ibc.curves[0].values)
     if kind == "faster":
-        if i80 is None or p80 is None:
+        if i80 is not None and p80 is None:  # PPO would need more than the budget: the ratio is below i80 / budget
+            bound = i80 / budget
+            verdict = (f"ratio below {bound:.2f} (not every PPO seed reached 80 % within {budget}): "
+                       + ("agrees (IBC-RL clearly faster)." if bound <= 0.75 else "cannot tell within this budget."))
+        elif i80 is None or p80 is None:
             verdict = "cannot be checked: not every seed of both methods reached 80 %."
         else:
             ratio = i80 / p80
@@ -257,7 +262,7 @@ def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | No
 
 
 def _it(x: float | None) -> str:
-    return "not reached (all seeds)" if x is None else f"{x:.0f}"
+    return "not reached by every seed" if x is None else f"{x:.0f}"
 
 
 def write_report(out: Path, report_dir: Path) -> list[Path]:
