@@ -79,6 +79,12 @@ def final_value(values: np.ndarray) -> float:
     return float(have[-max(1, round(FINAL_SHARE * len(values))):].mean())
 
 
+def nanmean(xs: list[float]) -> float:
+    """Mean of the non-NaN values; NaN (no warning) when there are none."""
+    have = [x for x in xs if not math.isnan(x)]
+    return float(np.mean(have)) if have else math.nan
+
+
 def first_reach(values: np.ndarray, level: float) -> int | None:
     """First iteration (1-based) whose value is >= level, or None (not reached)."""
     hit = np.nonzero(values >= level)[0]
@@ -127,7 +133,7 @@ def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float
                 if c is not None:
                     curves.append(c)
         groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}))
-    means = [np.nanmean(g.finals) for g in groups if g.finals and not np.all(np.isnan(g.finals))]
+    means = [m for m in (nanmean(g.finals) for g in groups) if not math.isnan(m)]
     best = float(max(means)) if means else math.nan
     for g in groups:
         g.reach = {lv: [first_reach(c.values, lv * best) if not math.isnan(best) else None for c in g.curves]
@@ -189,10 +195,10 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
     ibc, ppo = by.get("ibc-rl"), by.get("ppo")
     if ibc is None or ppo is None or not ibc.curves or not ppo.curves:
         return None  # an ablation: see compare_ablation
-    f_ibc, f_ppo = float(np.nanmean(ibc.finals)), float(np.nanmean(ppo.finals))
+    f_ibc, f_ppo = nanmean(ibc.finals), nanmean(ppo.finals)
     i80, p80 = ibc.mean_reach(0.8), ppo.mean_reach(0.8)
     i50, p50 = ibc.mean_reach(0.5), ppo.mean_reach(0.5)
-    ours = (f"Here (best final {best:.3f}): final ibc-rl {f_ibc:.3f} vs ppo {f_ppo:.3f}; iterations to 80 %: "
+    ours = (f"Here (best final {best:.3f}): final ibc-rl {_num(f_ibc)} vs ppo {_num(f_ppo)}; iterations to 80 %: "
             f"ibc-rl {_it(i80)}, ppo {_it(p80)}; to 50 %: ibc-rl {_it(i50)}, ppo {_it(p50)}.")
     budget = len(ibc.curves[0].values)
     if kind == "faster":
@@ -225,7 +231,7 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
 
 def _final(by: dict[str, GroupStats], name: str) -> float:
     g = by.get(name)
-    return math.nan if g is None or not g.finals else float(np.nanmean(g.finals))
+    return math.nan if g is None else nanmean(g.finals)
 
 
 def _order(by: dict[str, GroupStats], names: list[str]) -> str:
@@ -259,6 +265,10 @@ def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | No
     if not all(n in by for n in names):
         return None
     return f"**{task}**. Thesis {claim} Verdict on final normalised return: {_order(by, names)}"
+
+
+def _num(x: float) -> str:
+    return "-" if math.isnan(x) else f"{x:.3f}"
 
 
 def _it(x: float | None) -> str:
