@@ -122,6 +122,17 @@ def test_finished_trials_are_skipped_on_rerun(grid):
         assert (out / key / "train.log").read_text().count("--- attempt") == 1
 
 
+def test_a_trial_dir_of_another_spec_is_refused(grid):
+    root, spec, out, _, _ = grid
+    other = root / "other.toml"
+    other.write_text(spec.read_text().replace("num_steps = 16 }", "num_steps = 16 }, bc = { epochs = 3 }"))
+    before = sorted(p.name for p in (out / "toy/ppo/seed0").iterdir())
+    proc = cli("experiment", "run", other, "--out", out)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "was started by a different spec (differs in cfg); use another --out" in proc.stderr
+    assert sorted(p.name for p in (out / "toy/ppo/seed0").iterdir()) == before
+
+
 KILL = """
 # ppo is killed mid-way; ibc-rl's demos do not fit the toy env, so it fails (Ray retries it once)
 tasks = ["toy"]

@@ -31,6 +31,7 @@ from dexteach.experiments.spec import Spec, Trial, demo_file
 from dexteach.experiments.trial import check_identity, last_row, read_json, run_trial, trial_state
 
 EXPERIMENT = "experiment.json"
+QUIET_S = 300.0  # without a terminal (no bar), print the overall progress at least this often
 
 
 def import_ray() -> Any:
@@ -94,6 +95,7 @@ class _Progress:
         self.start_iters, self.t0 = sum(self.iters.values()), time.monotonic()
         self.bar = tqdm(total=self.total, initial=self.start_iters, unit="it", file=sys.stderr, dynamic_ncols=True,
                         smoothing=0.05, disable=not sys.stderr.isatty())
+        self.last_line = time.monotonic()
 
     def _iteration(self, t: Trial) -> int:
         row = last_row(self.out / t.key)
@@ -114,6 +116,7 @@ class _Progress:
         self.states[key] = state
         extra = f" {extra}" if extra else ""
         self.bar.write(f"{time.strftime('%H:%M:%S')} {key}: {state}{extra} [{self.summary()}]", file=sys.stderr)
+        self.last_line = time.monotonic()
         self.bar.set_description(f"trials {sum(s == 'done' for s in self.states.values())}/{len(self.trials)}")
 
     def poll(self) -> None:
@@ -126,6 +129,9 @@ class _Progress:
             if it > self.iters[t.key]:
                 self.bar.update(it - self.iters[t.key])
                 self.iters[t.key] = it
+        if self.bar.disable and time.monotonic() - self.last_line > QUIET_S:  # a log file gets a line now and then
+            self.bar.write(f"{time.strftime('%H:%M:%S')} [{self.summary()}]", file=sys.stderr)
+            self.last_line = time.monotonic()
 
     def close(self) -> None:
         """Finish the bar."""
