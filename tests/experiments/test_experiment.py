@@ -41,9 +41,9 @@ run = "demos synth --task open_scissors --count 1 --out {{creates}}"
 """
 
 
-def cli(*args, timeout=300):
+def cli(*args, timeout=300, env=None):
     return subprocess.run([sys.executable, "-m", "dexteach.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, env=env)
 
 
 def iterations(run_dir: Path) -> list[int]:
@@ -59,7 +59,9 @@ def grid(tmp_path_factory):
     spec.write_text(GRID.format(root=root))
     out = root / "out"
     t0 = time.monotonic()
-    proc = cli("experiment", "run", spec, "--out", out, "--max-parallel", 2)
+    # a stale cluster address (as a `ray start` leaves behind) must not hijack the local run
+    proc = cli("experiment", "run", spec, "--out", out, "--max-parallel", 2,
+               env={**os.environ, "RAY_ADDRESS": "192.0.2.1:6379"})
     return root, spec, out, proc, time.monotonic() - t0
 
 

@@ -166,7 +166,8 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     if address:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     else:
-        ray.init(num_cpus=_usable_cpus(), include_dashboard=False, log_to_driver=False)
+        # address="local": always a fresh local instance, never one a `ray start` left behind
+        ray.init(address="local", num_cpus=_usable_cpus(), include_dashboard=False, log_to_driver=False)
     task = ray.remote(run_trial).options(num_cpus=threads, num_gpus=spec.resources.num_gpus,
                                          max_retries=spec.resources.max_retries, retry_exceptions=True)
     cap = max_parallel or len(todo)
