@@ -12,14 +12,18 @@ keys, tasks, methods, bad types and missing demo files, so a bad spec never star
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from dexteach.errors import DexteachError, check_choice
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10: the same parser as a package (in the [cluster] extra)
+    import tomli as tomllib
 
 METHODS = ("ppo", "warm-start", "ibc-rl")
 PRESET_NAMES = ("small", "thesis")
@@ -138,7 +142,7 @@ def _type_ok(value: Any, hint: Any) -> bool:
         return True
     if origin is typing.Literal:
         return value in args
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+    if origin in (typing.Union, types.UnionType):
         return any(_type_ok(value, a) for a in args)
     if hint is type(None):
         return value is None
