@@ -98,8 +98,7 @@ class BimanualTask(ABC):
         self._obs_noise = torch.zeros(n, self.obs_dim, device=dev)
         self._act_noise = torch.zeros(n, C.ACTION_DIM, device=dev)
         self._obs = torch.zeros(n, self.obs_dim, device=dev)
-        self._home_rows: dict[str, np.ndarray] | None = None
-        self._home_obs = torch.zeros(self.obs_dim, device=dev)
+        self._home_rows, self._home_obs = self._start_state()
 
     # ---- what each task declares -------------------------------------------------------------------------
     @abstractmethod
@@ -268,10 +267,21 @@ class BimanualTask(ABC):
         self.last_actions.zero_()
         src = self._source()
         self._obs = self._observe(src, self._quantities(src))
-        if self._home_rows is None:  # remember the start state and observation for the cheap auto-resets
-            self._home_rows = {k: v[0].copy() for k, v in self.backend.get_state().items()}
-            self._home_obs = self._observe_clean(src[:1], self._quantities(src[:1]), all_ids[:1])[0]
         return self._obs.clone()
+
+    def _start_state(self) -> tuple[dict[str, np.ndarray], torch.Tensor]:
+        """The start state's rows and clean observation, for the cheap auto-resets.
+
+        Computed once at construction (env 0 reset to the home key), so that an env restored with `set_state`
+        without a `reset` can auto-reset too. Touches no noise or RNG: `reset` gives what it gave before.
+        """
+        first = torch.zeros(1, dtype=torch.long, device=self.device)
+        with single_thread():
+            self.backend.reset_to_key(first, self._home_key)
+            rows = {k: v[0].copy() for k, v in self.backend.get_state().items()}
+            src = self._source()[:1]
+            obs = self._observe_clean(src, self._quantities(src), first)[0]
+        return rows, obs
 
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
                                                     dict[str, Any]]:
