@@ -152,7 +152,7 @@ class SynthCmd:
 def _load_policy(run_dir: Path, task_name: str, task):
     from dexteach.commands.train import _load_run
     from dexteach.rl.actor_critic import ActorCritic
-    from dexteach.rl.runio import CHECKPOINT, load_checkpoint
+    from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
 
     cfg, _ = _load_run(run_dir)
     if cfg.task != task_name:
@@ -160,7 +160,7 @@ def _load_policy(run_dir: Path, task_name: str, task):
     if not (run_dir / CHECKPOINT).is_file():
         raise DexteachError(f"no checkpoint in {run_dir}")
     policy = ActorCritic(task.obs_dim, task.action_dim, cfg.policy, cfg.ppo.squared_std)
-    policy.load_state_dict(load_checkpoint(run_dir / CHECKPOINT)["ppo"]["policy"])
+    load_policy_weights(policy, load_checkpoint(run_dir / CHECKPOINT)["ppo"]["policy"], run_dir / CHECKPOINT)
     return lambda obs: policy.mean(obs).clamp(-1, 1)
 
 

@@ -51,14 +51,69 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
         setattr(obj, path[-1], tuple(value) if isinstance(value, list) else value)
 
 
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise DexteachError(f"{path}: not a text file") from None
+    except json.JSONDecodeError as exc:
+        raise DexteachError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+
+
+def _check_types(cls: type, data: Any, where: str) -> None:
+    """Each known field of config dataclass `cls` in `data` has its declared type (one line naming it)."""
+    import dataclasses
+    import typing
+
+    if not isinstance(data, dict):
+        raise DexteachError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            continue
+        value, hint, key = data[f.name], hints[f.name], f"{where}: {f.name}"
+        if dataclasses.is_dataclass(hint):
+            _check_types(hint, value, key)
+            continue
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
+        ok = {
+            int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+            float: lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+            str: lambda v: isinstance(v, str),
+            bool: lambda v: isinstance(v, bool),
+        }.get(hint)
+        if origin is typing.Literal:
+            ok = lambda v, args=args: v in args  # noqa: E731
+        elif origin is tuple:
+            ok = lambda v: isinstance(v, list)  # noqa: E731
+        elif origin is dict:
+            ok = lambda v: isinstance(v, dict)  # noqa: E731
+        if ok is not None and not ok(value):
+            raise DexteachError(f"{key} = {json.dumps(value)[:60]} has the wrong type (expected {hint})")
+
+
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
+    """The run's TrainConfig and run.json, each checked: one line naming the file for anything wrong."""
     from dexteach.rl.config import TrainConfig, from_dict
 
     cfg_path, run_path = run_dir / "config.json", run_dir / "run.json"
     if not cfg_path.is_file() or not run_path.is_file():
         raise DexteachError(f"{run_dir} is not a run dir (config.json / run.json missing)")
-    cfg = from_dict(TrainConfig, json.loads(cfg_path.read_text()))
-    return cfg, json.loads(run_path.read_text())
+    data = _read_json(cfg_path)
+    _check_types(TrainConfig, data, str(cfg_path))
+    try:
+        cfg = from_dict(TrainConfig, data)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise DexteachError(f"{cfg_path}: {exc}") from None
+    run = _read_json(run_path)
+    if not isinstance(run, dict):
+        raise DexteachError(f"{run_path}: expected a JSON object, got {type(run).__name__}")
+    if not isinstance(run.get("task"), str) or run["task"] != cfg.task:
+        raise DexteachError(f"{run_path}: task {run.get('task')!r} does not match config.json's {cfg.task!r}")
+    for key in ("demos", "replay_demos"):
+        if not isinstance(run.get(key), str | None):
+            raise DexteachError(f"{run_path}: {key} must be a path or null, got {json.dumps(run[key])[:60]}")
+    return cfg, run
 
 
 @dataclass
@@ -67,14 +122,14 @@ class TrainCmd:
 
     task: str | None = None
     """Task name ('toy' for the built-in toy env); taken from the run dir with --resume."""
-    method: Literal["ppo", "warm-start", "ibc-rl"] = "ibc-rl"
-    """Learning method."""
+    method: Literal["ppo", "warm-start", "ibc-rl"] | None = None
+    """Learning method (default ibc-rl)."""
     demos: Path | None = None
     """Demonstrations: a .npz (obs, actions, subtask, episode, reward) or a file dexteach.demos reads."""
     replay_demos: Path | None = None
     """Optional separate demos D_m for active replay (default: the --demos set)."""
-    preset: Literal["thesis", "small"] = "thesis"
-    """Config preset: 'thesis' (Table II, 512 envs) or 'small' ([256,256,128], 64 envs)."""
+    preset: Literal["thesis", "small"] | None = None
+    """Config preset: 'thesis' (Table II, 512 envs; the default) or 'small' ([256,256,128], 64 envs)."""
     seed: int | None = None
     """Random seed (preset default 0)."""
     iterations: int | None = None
@@ -88,31 +143,54 @@ class TrainCmd:
     out: Path | None = None
     """Run dir (default runs/{task}__{method}__{seed}__{time})."""
     resume: Path | None = None
-    """Continue the run in this dir from its checkpoint."""
+    """Continue the run in this dir from its checkpoint. It keeps the run's task, method, demos, preset, seed,
+    num-envs, backend, env and cfg (giving one of them is an error); --iterations sets the new total."""
+    force: bool = False
+    """Start over in an --out dir that already holds a run (its run files are removed)."""
     progress: bool = True
     """Show the progress bar."""
     tensorboard: bool = True
-    """Write TensorBoard scalars."""
-    backend: Literal["c", "warp"] = "c"
-    """Physics backend of a simulator task: the MuJoCo C engine (CPU) or MuJoCo Warp (--device cuda|cpu)."""
+    """Write TensorBoard scalars (--no-tensorboard on a resume turns them off; a run without them stays so)."""
+    backend: Literal["c", "warp"] | None = None
+    """Physics backend of a simulator task: the MuJoCo C engine (CPU; default) or MuJoCo Warp (--device
+    cuda|cpu)."""
     env: list[str] = field(default_factory=list)
     """Task config overrides as KEY=VALUE, e.g. reward=bidexhands obs_layout=thesis variant=outward."""
     cfg: list[str] = field(default_factory=list)
     """Training config overrides as dotted KEY=VALUE (JSON values), e.g. bc.epochs=5 bc.replay_epochs=2
     stuck.window=50 curriculum.weight=[0.6] episode_window=64 ppo.mode=reference (see docs/learning.md)."""
 
+    KEPT_ON_RESUME = ("task", "method", "demos", "replay_demos", "preset", "seed", "num_envs", "on_missing_demos",
+                      "out", "backend", "env", "cfg")  # a resume takes these from the run dir
+
+    def _resume_config(self) -> tuple[Any, dict[str, Any], Path]:
+        assert self.resume is not None
+        given = [n for n in self.KEPT_ON_RESUME if getattr(self, n) not in (None, [])]
+        if self.force:
+            given.append("force")
+        if given:
+            flags = ", ".join("--" + n.replace("_", "-") for n in given)
+            raise DexteachError(f"--resume keeps the run's settings; drop {flags} (only --iterations, --progress, "
+                                "--no-tensorboard and an unchanged --device may go with it)")
+        cfg, run = _load_run(self.resume)
+        if self.device is not None and self.device != cfg.device:
+            raise DexteachError(f"--device {self.device} differs from the run's {cfg.device!r}: a resume keeps it")
+        if self.iterations is not None:
+            cfg.iterations = self.iterations
+        cfg.log.progress = self.progress
+        cfg.log.tensorboard = cfg.log.tensorboard and self.tensorboard
+        return cfg, run, self.resume
+
     def _config(self) -> tuple[Any, dict[str, Any], Path]:
         from dexteach.rl.config import PRESETS
 
         if self.resume is not None:
-            cfg, run = _load_run(self.resume)
-            if self.iterations is not None:
-                cfg.iterations = self.iterations
-            return cfg, run, self.resume
+            return self._resume_config()
         if not self.task:
             raise DexteachError("--task is required (or --resume RUN_DIR)")
-        cfg = PRESETS[self.preset]()
-        cfg.task, cfg.method = self.task, self.method
+        preset, method = self.preset or "thesis", self.method or "ibc-rl"
+        cfg = PRESETS[preset]()
+        cfg.task, cfg.method = self.task, method
         for name in ("seed", "iterations", "num_envs", "device"):
             if getattr(self, name) is not None:
                 setattr(cfg, name, getattr(self, name))
@@ -121,8 +199,8 @@ class TrainCmd:
         if self.task != "toy":  # simulator tasks: Table I noise with the thesis preset, backend, overrides
             from dexteach.commands.sim import _parse_config
 
-            cfg.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default",
-                              "backend": self.backend, **_parse_config(self.env)}
+            cfg.env_kwargs = {"preset": "thesis" if preset == "thesis" else "default",
+                              "backend": self.backend or "c", **_parse_config(self.env)}
         cfg.log.progress, cfg.log.tensorboard = self.progress, self.tensorboard
         apply_overrides(cfg, self.cfg)
         run = {
@@ -130,27 +208,39 @@ class TrainCmd:
             "demos": None if self.demos is None else str(self.demos.resolve()),
             "replay_demos": None if self.replay_demos is None else str(self.replay_demos.resolve()),
         }
-        out = self.out or RUNS_DIR / f"{self.task}__{self.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        out = self.out or RUNS_DIR / f"{self.task}__{method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        from dexteach.rl.runio import is_run_dir
+
+        if is_run_dir(out) and not self.force:
+            raise DexteachError(f"{out} already holds a run: --resume {out} continues it, --force starts over")
         return cfg, run, out
 
     def run(self) -> int:
         """Build env, demos and trainer; train; return 0."""
         from dexteach.rl.demos import load_demo_source
-        from dexteach.rl.runio import CHECKPOINT, atomic_write_text
+        from dexteach.rl.runio import CHECKPOINT, atomic_write_text, clear_run_dir, load_checkpoint
         from dexteach.rl.trainer import Trainer
 
         cfg, run, out = self._config()
+        state = None
+        if self.resume is not None:  # read and check the checkpoint before anything is built or written
+            ckpt = out / CHECKPOINT
+            if not ckpt.is_file():
+                raise DexteachError(f"no checkpoint in {out}")
+            state = load_checkpoint(ckpt)
+            if cfg.iterations < state["iteration"]:
+                raise DexteachError(f"--iterations {cfg.iterations} is below the checkpoint's iteration "
+                                    f"{state['iteration']} ({ckpt})")
         demos = None if not run.get("demos") else load_demo_source(run["demos"])
         replay = None if not run.get("replay_demos") else load_demo_source(run["replay_demos"])
         if cfg.method == "ppo":
             demos = replay = None
         env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
         trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out)
-        if self.resume is not None:
-            ckpt = out / CHECKPOINT
-            if not ckpt.is_file():
-                raise DexteachError(f"no checkpoint in {out}")
-            trainer.load(ckpt)
+        if state is not None:
+            trainer.restore(state, out / CHECKPOINT)
+        elif self.force:
+            clear_run_dir(out)  # only now: bad input above leaves the old run as it was
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "run.json", json.dumps(run, indent=2))
         last = trainer.train()
@@ -199,11 +289,12 @@ class EvalCmd:
         import torch
 
         from dexteach.rl.actor_critic import ActorCritic
-        from dexteach.rl.runio import CHECKPOINT, load_checkpoint
+        from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
 
         cfg, _ = _load_run(self.run_dir)
         if not (self.run_dir / CHECKPOINT).is_file():
             raise DexteachError(f"no checkpoint in {self.run_dir}")
+        ckpt = load_checkpoint(self.run_dir / CHECKPOINT)
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
         device = self.device or cfg.device
@@ -215,7 +306,7 @@ class EvalCmd:
             **cfg.env_kwargs,
         )
         policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
-        policy.load_state_dict(load_checkpoint(self.run_dir / CHECKPOINT)["ppo"]["policy"])
+        load_policy_weights(policy, ckpt["ppo"]["policy"], self.run_dir / CHECKPOINT)
 
         def act(o: torch.Tensor) -> torch.Tensor:
             return (policy.mean(o) if self.deterministic else policy.act(o)[0]).clamp(-1, 1)

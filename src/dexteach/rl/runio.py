@@ -1,7 +1,9 @@
 """Run-directory I/O: atomic checkpoints, RNG states, provenance and the metrics writers.
 
 Checkpoints are written to a temporary file in the same folder and moved into place with ``os.replace``, so a
-kill at any moment leaves either the old or the new checkpoint, never a torn one.
+kill at any moment leaves either the old or the new checkpoint, never a torn one. A checkpoint holds only
+tensors and plain Python values (numpy arrays are stored as tensors, see `pack`), so it is read with
+``torch.load(weights_only=True)``: a crafted file cannot run code, and no allow-list of other types is needed.
 """
 
 from __future__ import annotations
@@ -9,15 +11,26 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import random
+import re
+import shutil
 import subprocess
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from dexteach.errors import DexteachError
+
 CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.jsonl"
+NDARRAY = "__ndarray__"  # marks a numpy array stored as a tensor by `pack`
+RUN_FILES = ("config.json", "run.json", "git.txt", METRICS, CHECKPOINT)  # what marks a dir as a run dir
+RUN_DIRS = ("tb", "commands")
+_TMP = re.compile(r"^\..+\.tmp(\d+)$")  # atomic writes' temp names: .NAME.tmp<PID>
 
 
 def atomic_torch_save(obj: Any, path: str | Path) -> None:
@@ -28,6 +41,11 @@ def atomic_torch_save(obj: Any, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
+def save_checkpoint(state: dict[str, Any], path: str | Path) -> None:
+    """Write a trainer checkpoint atomically, numpy arrays packed as tensors (see `pack`)."""
+    atomic_torch_save(pack(state), path)
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write text to `path` via tmp + os.replace."""
     path = Path(path)
@@ -36,9 +54,124 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def pack(value: Any) -> Any:
+    """`value` with numpy arrays as ``{NDARRAY: tensor}`` and numpy scalars as Python numbers (safe to load)."""
+    if isinstance(value, np.ndarray):
+        return {NDARRAY: torch.from_numpy(np.ascontiguousarray(value).copy())}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: pack(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [pack(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(pack(v) for v in value)
+    return value
+
+
+def unpack(value: Any) -> Any:
+    """Inverse of `pack`."""
+    if isinstance(value, dict):
+        if set(value) == {NDARRAY} and isinstance(value[NDARRAY], torch.Tensor):
+            return value[NDARRAY].numpy()
+        return {k: unpack(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [unpack(v) for v in value]
+    if isinstance(value, tuple):
+        return tuple(unpack(v) for v in value)
+    return value
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint written by the trainer (full unpickling: only load files you trust)."""
-    return torch.load(path, map_location="cpu", weights_only=False)
+    """Load a trainer checkpoint safely (``weights_only=True``: tensors and plain values only).
+
+    Raises DexteachError with one line naming the file for anything else: empty, truncated, random bytes,
+    a pickle that asks for other objects (a crafted file's code is refused, never run), a wrong layout.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DexteachError(f"{path}: no checkpoint file")
+    if path.stat().st_size == 0:
+        raise DexteachError(f"{path}: empty checkpoint file")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        why = _first_line(exc)
+        if "Weights only load failed" in why or "Unsupported" in str(exc):
+            found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(exc))
+            what = f" ({found.group(1)})" if found else ""
+            raise DexteachError(f"{path}: refused: the checkpoint asks to load a Python object{what}, "
+                                "which could run code; only tensors and plain values are allowed") from None
+        raise DexteachError(f"{path}: not a checkpoint ({why})") from None
+    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError, IndexError) as exc:
+        raise DexteachError(f"{path}: not a readable checkpoint, truncated or corrupt ({_first_line(exc)})") from None
+    if not isinstance(state, dict):
+        raise DexteachError(f"{path}: not a dexteach checkpoint (holds a {type(state).__name__}, not a dict)")
+    need = {"iteration": int, "ppo": dict}
+    for key, typ in need.items():
+        if not isinstance(state.get(key), typ):
+            raise DexteachError(f"{path}: not a dexteach checkpoint ({key!r} missing or not a {typ.__name__})")
+    if not isinstance(state["ppo"].get("policy"), dict):
+        raise DexteachError(f"{path}: not a dexteach checkpoint (no policy weights under 'ppo')")
+    return unpack(state)
+
+
+def load_policy_weights(module: torch.nn.Module, weights: dict[str, Any], path: str | Path) -> None:
+    """``module.load_state_dict(weights)`` with one clear line when the names or shapes do not fit."""
+    own = module.state_dict()
+    missing = sorted(set(own) - set(weights))
+    extra = sorted(set(weights) - set(own))
+    if missing or extra:
+        raise DexteachError(f"{path}: the policy weights do not fit this run's network "
+                            f"(missing {missing[:3]}, unexpected {extra[:3]})")
+    for name, tensor in own.items():
+        got = weights[name]
+        if not isinstance(got, torch.Tensor) or got.shape != tensor.shape:
+            shape = tuple(got.shape) if isinstance(got, torch.Tensor) else type(got).__name__
+            raise DexteachError(f"{path}: the policy weights do not fit this run's network ({name}: "
+                                f"{shape} in the file, {tuple(tensor.shape)} here; another net size or task?)")
+    module.load_state_dict(weights)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_tmp(run_dir: str | Path) -> list[Path]:
+    """Remove ``.NAME.tmp<PID>`` files of atomic writes whose process is gone; returns what was removed."""
+    removed = []
+    for p in Path(run_dir).iterdir() if Path(run_dir).is_dir() else ():
+        m = _TMP.match(p.name)
+        if m and p.is_file() and int(m.group(1)) != os.getpid() and not _pid_alive(int(m.group(1))):
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
+
+
+def is_run_dir(path: str | Path) -> bool:
+    """Whether `path` already holds a run (any of config.json, run.json, checkpoint.pt, metrics.jsonl)."""
+    return any((Path(path) / name).exists() for name in ("config.json", "run.json", CHECKPOINT, METRICS))
+
+
+def clear_run_dir(path: str | Path) -> None:
+    """Remove a run's own files and folders (only those a run writes; other files are kept)."""
+    path = Path(path)
+    for name in RUN_FILES:
+        (path / name).unlink(missing_ok=True)
+    for name in RUN_DIRS:
+        if (path / name).is_dir():
+            shutil.rmtree(path / name)
 
 
 def seed_everything(seed: int) -> None:
@@ -49,7 +182,7 @@ def seed_everything(seed: int) -> None:
 
 
 def rng_state() -> dict[str, Any]:
-    """The global RNG states of python, numpy, torch (CPU and CUDA when present)."""
+    """The global RNG states of python, numpy, torch (CPU and CUDA when present); tuples, arrays, tensors."""
     state = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
     if torch.cuda.is_available():
         state["cuda"] = torch.cuda.get_rng_state_all()
@@ -90,21 +223,64 @@ def _clean(value: Any) -> Any:
     return value
 
 
-class MetricsWriter:
-    """One JSON line per iteration in RUN_DIR/metrics.jsonl, plus TensorBoard scalars when enabled."""
+def truncate_metrics(path: str | Path, offset: int | None, iteration: int) -> None:
+    """Cut metrics.jsonl back to a checkpoint at `iteration` (atomic).
 
-    def __init__(self, run_dir: str | Path, tensorboard: bool = True):
-        self.path = Path(run_dir) / "metrics.jsonl"
-        self._file = self.path.open("a")
+    To the checkpoint's byte `offset` when that ends a line; else (an old checkpoint, a file edited since) keep
+    the parseable lines whose iteration is at most `iteration`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if offset is not None and 0 <= offset <= len(data) and (offset == 0 or data[offset - 1 : offset] == b"\n"):
+        kept = data[:offset]
+    else:
+        rows = []
+        for line in data.splitlines():
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue  # a torn line
+            if isinstance(row, dict) and isinstance(row.get("iteration"), int) and row["iteration"] <= iteration:
+                rows.append(line + b"\n")
+        kept = b"".join(rows)
+    if kept != data:
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        tmp.write_bytes(kept)
+        os.replace(tmp, path)
+
+
+class MetricsWriter:
+    """One JSON line per iteration in RUN_DIR/metrics.jsonl, plus TensorBoard scalars when enabled.
+
+    `purge_step` (a resume: the checkpoint's iteration + 1) makes TensorBoard drop the events logged at that step
+    and later by the killed run. A file that does not end with a newline (a torn last line) gets one first, so
+    the next record starts on a fresh line.
+    """
+
+    def __init__(self, run_dir: str | Path, tensorboard: bool = True, purge_step: int | None = None):
+        self.path = Path(run_dir) / METRICS
+        self._file = self.path.open("ab+")
+        self._file.seek(0, os.SEEK_END)
+        if self._file.tell() > 0:
+            self._file.seek(-1, os.SEEK_END)
+            if self._file.read(1) != b"\n":
+                self._file.write(b"\n")
         self._tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter  # slow import: only when wanted
 
-            self._tb = SummaryWriter(str(Path(run_dir) / "tb"))
+            self._tb = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=purge_step)
+
+    def offset(self) -> int:
+        """Bytes written so far (stored in checkpoints to truncate the file on resume)."""
+        self._file.flush()
+        return self._file.seek(0, os.SEEK_END)
 
     def write(self, metrics: dict[str, Any]) -> None:
         """Append `metrics` (non-finite floats become null) and mirror numeric leaves to TensorBoard."""
-        self._file.write(json.dumps(_clean(metrics)) + "\n")
+        self._file.write((json.dumps(_clean(metrics)) + "\n").encode())
         self._file.flush()
         if self._tb is None:
             return

@@ -79,6 +79,7 @@ class Trainer:
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.inbox = CommandInbox(self.run_dir)
         self._writer: runio.MetricsWriter | None = None
+        self._resumed_at: tuple[int | None, int] | None = None  # (metrics offset, iteration) of a loaded checkpoint
 
     # --- events and teacher commands ---------------------------------------------------------------------
     def log_event(self, kind: str, reason: str, **data: Any) -> None:
@@ -276,11 +277,18 @@ class Trainer:
     def train(self, iterations: int | None = None) -> dict[str, Any]:
         """Run until `iterations` (default cfg.iterations) are done in total; returns the last metrics."""
         total = self.cfg.iterations if iterations is None else iterations
+        if total < self.iteration:
+            raise DexteachError(f"--iterations {total} is below the checkpoint's iteration {self.iteration}")
         if self.run_dir is not None:
             self.run_dir.mkdir(parents=True, exist_ok=True)
+            runio.clean_stale_tmp(self.run_dir)
             runio.atomic_write_text(self.run_dir / "config.json", json.dumps(to_dict(self.cfg), indent=2))
             runio.atomic_write_text(self.run_dir / "git.txt", runio.git_commit() + "\n")
-            self._writer = runio.MetricsWriter(self.run_dir, self.cfg.log.tensorboard)
+            if self._resumed_at is not None:  # drop what the killed run logged after its checkpoint
+                offset, it = self._resumed_at
+                runio.truncate_metrics(self.run_dir / runio.METRICS, offset, it)
+            purge = None if self._resumed_at is None else self._resumed_at[1] + 1
+            self._writer = runio.MetricsWriter(self.run_dir, self.cfg.log.tensorboard, purge_step=purge)
         bar = tqdm(total=total, initial=self.iteration, disable=not self.cfg.log.progress, desc="train")
         metrics: dict[str, Any] = {}
         try:
@@ -323,6 +331,7 @@ class Trainer:
             "obs": self._obs,
             "ep_acc": [self._ep_ret.clone(), self._ep_len.clone()],
             "added_demos": list(self.added_demo_paths),
+            "metrics_offset": None if self._writer is None else self._writer.offset(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -354,6 +363,7 @@ class Trainer:
             self._obs = self.env.reset()
             self.log_event("resume", "env state not restorable: env reset (resume is not bit-exact)")
         runio.set_rng_state(state["rng"])
+        self._resumed_at = (state.get("metrics_offset"), self.iteration)
 
     def save(self, path: str | Path | None = None) -> Path:
         """Write the checkpoint atomically (default RUN_DIR/checkpoint.pt)."""
@@ -361,9 +371,24 @@ class Trainer:
             if self.run_dir is None:
                 raise DexteachError("no run dir to save the checkpoint in")
             path = self.run_dir / runio.CHECKPOINT
-        runio.atomic_torch_save(self.state_dict(), path)
+        runio.save_checkpoint(self.state_dict(), path)
         return Path(path)
 
     def load(self, path: str | Path) -> None:
-        """Restore from a checkpoint file."""
-        self.load_state_dict(runio.load_checkpoint(path))
+        """Restore from a checkpoint file; one line naming the file when it does not fit this run."""
+        self.restore(runio.load_checkpoint(path), path)
+
+    def restore(self, state: dict[str, Any], path: str | Path) -> None:
+        """`load_state_dict` of a checkpoint read from `path`, with one clear line when it does not fit."""
+        runio.load_policy_weights(self.policy, state["ppo"]["policy"], path)
+        obs, want = state.get("obs"), (self.env.num_envs, self.env.obs_dim)
+        if obs is not None and (not isinstance(obs, torch.Tensor) or tuple(obs.shape) != want):
+            got = tuple(obs.shape) if isinstance(obs, torch.Tensor) else type(obs).__name__
+            raise DexteachError(f"{path}: the checkpoint's observations are {got}, this run's env gives {want}")
+        try:
+            self.load_state_dict(state)
+        except DexteachError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError, AttributeError) as exc:
+            why = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise DexteachError(f"{path}: the checkpoint does not fit this run ({type(exc).__name__}: {why})") from None
