@@ -101,13 +101,15 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        why = _first_line(exc)
-        if "Weights only load failed" in why or "Unsupported" in str(exc):
-            found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(exc))
-            what = f" ({found.group(1)})" if found else ""
-            raise DexteachError(f"{path}: refused: the checkpoint asks to load a Python object{what}, "
-                                "which could run code; only tensors and plain values are allowed") from None
-        raise DexteachError(f"{path}: not a checkpoint ({why})") from None
+        text = str(exc)
+        found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", text)
+        if found:
+            hint = " (an old dexteach checkpoint with numpy arrays? see docs/learning.md)" * ("numpy" in found[1])
+            raise DexteachError(f"{path}: refused: the checkpoint asks to load a Python object ({found[1]}), "
+                                f"which could run code; only tensors and plain values are allowed{hint}") from None
+        detail = re.search(r"WeightsUnpickler error:\s*(.+)", text)
+        why = detail[1].strip() if detail else _first_line(exc)
+        raise DexteachError(f"{path}: not a checkpoint (unpickling failed: {why[:120]})") from None
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, KeyError, IndexError) as exc:
         raise DexteachError(f"{path}: not a readable checkpoint, truncated or corrupt ({_first_line(exc)})") from None
     if not isinstance(state, dict):

@@ -1,0 +1,395 @@
+"""Resume and run directories on real tasks, and untrusted run files (dexteach issue 8).
+
+The kill-and-resume test runs the real ``dexteach train`` CLI in subprocesses on every simulator task: a run
+SIGKILLed after a checkpoint and resumed must log the same metrics as an uninterrupted run, each iteration once.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import dexteach
+from dexteach.cli import main
+from dexteach.rl import runio
+from dexteach.rl.actor_critic import ActorCritic
+from dexteach.rl.config import PolicyConfig, to_dict
+
+SIM_TASKS = sorted(dexteach.TASKS)
+DEXTEACH = [sys.executable, "-m", "dexteach.cli"]
+
+
+def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([*DEXTEACH, *args], capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
+
+
+def test_cli_module_runs():
+    assert _cli("--help").returncode == 0
+
+
+# --- set_state on a fresh env -----------------------------------------------------------------------------
+@pytest.mark.parametrize("task", SIM_TASKS)
+def test_set_state_on_fresh_env_auto_resets(task):
+    """A fresh env given another's state (no reset) steps through episode ends exactly like the original."""
+    a = dexteach.make_vec(task, 2, max_episode_steps=6)
+    a.reset()
+    zeros = torch.zeros(2, a.action_dim)
+    for _ in range(4):
+        a.step(zeros)
+    b = dexteach.make_vec(task, 2, max_episode_steps=6)
+    b.set_state(a.get_state())
+    ends = 0
+    for _ in range(10):  # two episode ends (steps 2 and 8 from here)
+        oa, ra, _, trunc_a, _ = a.step(zeros)
+        ob, rb, _, trunc_b, _ = b.step(zeros)
+        assert torch.equal(oa, ob) and torch.equal(ra, rb) and torch.equal(trunc_a, trunc_b)
+        ends += int(trunc_b.any())
+    assert ends == 2
+
+
+# --- kill and resume, every task ----------------------------------------------------------------------------
+def _train_args(task: str, out: Path, iterations: int) -> list[str]:
+    return ["train", "--task", task, "--method", "ppo", "--preset", "small", "--num-envs", "4", "--seed", "0",
+            "--iterations", str(iterations), "--env", "max_episode_steps=12",
+            "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8",
+            "--no-progress", "--no-tensorboard", "--out", str(out)]
+
+
+def _rows(run: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [{k: v for k, v in r.items() if k not in ("events", "steps_per_s")} for r in rows if "env_steps" in r]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", SIM_TASKS)
+def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
+    total = 8
+    straight_run, killed_run = tmp_path / "straight", tmp_path / "killed"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    straight = subprocess.Popen([*DEXTEACH, *_train_args(task, straight_run, total)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    killed = subprocess.Popen([*DEXTEACH, *_train_args(task, killed_run, total)], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics = killed_run / "metrics.jsonl"
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and killed.poll() is None:  # kill after the iteration-2 checkpoint
+        if metrics.is_file() and metrics.read_text().count("\n") >= 3 and (killed_run / "checkpoint.pt").is_file():
+            break
+        time.sleep(0.005)
+    killed.send_signal(signal.SIGKILL)
+    assert killed.wait(30) == -signal.SIGKILL, "the run ended before it could be killed"
+    at = runio.load_checkpoint(killed_run / "checkpoint.pt")["iteration"]
+    assert 2 <= at < total
+    with metrics.open("a") as f:  # a torn last line, as a kill inside a write leaves it
+        f.write('{"iteration": 99, "env_st')
+    (killed_run / ".checkpoint.pt.tmp999999999").write_bytes(b"")  # a stale temp file of a dead writer
+    resumed = _cli("train", "--resume", str(killed_run), "--iterations", str(total), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert straight.wait(120) == 0, straight.stderr.read()[-2000:]
+    want, got = _rows(straight_run), _rows(killed_run)
+    assert [r["iteration"] for r in got] == list(range(1, total + 1))
+    assert sum(r["episodes"] for r in got[at:]) > 0  # the resumed part went past an episode end
+    for w, g in zip(want, got, strict=True):
+        assert g == w, f"iteration {g['iteration']} differs after the resume"
+    assert not (killed_run / ".checkpoint.pt.tmp999999999").exists()
+
+
+def test_resume_smoke_script():
+    script = Path("/work/shared/checks/resume-smoke.sh")
+    if not script.is_file():
+        pytest.skip("no shared resume smoke script here")
+    out = subprocess.run(["bash", str(script), sys.executable], capture_output=True, text=True, timeout=300)
+    assert "resume smoke: ok" in out.stdout, out.stdout + out.stderr[-1000:]
+
+
+# --- run dirs (toy task, in process) -----------------------------------------------------------------------
+def _toy(out: Path, *extra: str, iterations: int = 2) -> int:
+    return main(["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--iterations", str(iterations),
+                 "--num-envs", "8", "--cfg", "log.save_interval=1", "--out", str(out), "--no-progress",
+                 "--no-tensorboard", *extra])
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("toy") / "run"
+    assert _toy(run) == 0
+    return run
+
+
+def _copy(run: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / "copy"
+    shutil.copytree(run, dst)
+    return dst
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    return err
+
+
+def test_fresh_train_into_a_run_dir_refuses_then_force_starts_over(toy_run, tmp_path, capsys):
+    run = _copy(toy_run, tmp_path)
+    before = (run / "metrics.jsonl").read_bytes()
+    assert _toy(run) == 2
+    err = _one_line_error(capsys)
+    assert "already holds a run" in err and "--force" in err
+    assert (run / "metrics.jsonl").read_bytes() == before  # nothing lost
+    (run / "tb").mkdir()
+    assert _toy(run, "--force", iterations=3) == 0
+    assert [r["iteration"] for r in _rows(run)] == [1, 2, 3]
+    assert not (run / "tb").exists()
+
+
+def test_force_with_bad_input_keeps_the_old_run(toy_run, tmp_path, capsys):
+    run = _copy(toy_run, tmp_path)
+    before = (run / "checkpoint.pt").read_bytes()
+    assert _toy(run, "--force", "--demos", str(tmp_path / "missing.npz")) == 2
+    _one_line_error(capsys)
+    assert (run / "checkpoint.pt").read_bytes() == before
+
+
+def test_resume_refuses_flags_it_keeps(toy_run, tmp_path, capsys):
+    run = _copy(toy_run, tmp_path)
+    args = ["train", "--resume", str(run), "--iterations", "3", "--no-progress"]
+    assert main([*args, "--seed", "3", "--num-envs", "4", "--method", "ibc-rl", "--cfg", "ppo.gamma=0.9"]) == 2
+    err = _one_line_error(capsys)
+    for flag in ("--seed", "--num-envs", "--method", "--cfg"):
+        assert flag in err
+    assert main([*args, "--device", "meta"]) == 2
+    assert "--device meta differs" in _one_line_error(capsys)
+    assert main(["train", "--resume", str(run), "--iterations", "1"]) == 2
+    assert "below the checkpoint's iteration 2" in _one_line_error(capsys)
+    assert main([*args, "--device", "cpu"]) == 0
+    assert [r["iteration"] for r in _rows(run)] == [1, 2, 3]
+
+
+def test_stale_temp_files_are_cleaned(tmp_path):
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = int(done.stdout)
+    stale = tmp_path / f".checkpoint.pt.tmp{dead}"
+    live = tmp_path / f".metrics.jsonl.tmp{os.getppid()}"
+    other = tmp_path / "notes.tmp1"
+    for p in (stale, live, other):
+        p.write_bytes(b"")
+    assert runio.clean_stale_tmp(tmp_path) == [stale]
+    assert not stale.exists() and live.exists() and other.exists()
+
+
+# --- metrics.jsonl after a resume ----------------------------------------------------------------------------
+def test_truncate_metrics_by_offset_and_by_iteration(tmp_path):
+    path = tmp_path / "metrics.jsonl"
+    lines = [json.dumps({"iteration": i, "env_steps": 10 * i}) + "\n" for i in (1, 2, 3)]
+    path.write_text("".join(lines) + '{"iteration": 4, "en')
+    runio.truncate_metrics(path, len(lines[0]) + len(lines[1]), 2)
+    assert path.read_text() == lines[0] + lines[1]
+    path.write_text("".join(lines) + '{"iteration": 4, "en')
+    runio.truncate_metrics(path, 5, 2)  # not a line end: fall back to the iteration, torn line dropped
+    assert path.read_text() == lines[0] + lines[1]
+
+
+def test_torn_last_line_does_not_swallow_the_next_record(tmp_path):
+    (tmp_path / "metrics.jsonl").write_text('{"iteration": 1}\n{"iteration": 2, "en')
+    w = runio.MetricsWriter(tmp_path, tensorboard=False)
+    w.write({"iteration": 3})
+    w.close()
+    assert (tmp_path / "metrics.jsonl").read_text().splitlines()[-1] == '{"iteration": 3}'
+
+
+def test_checkpoint_stores_metrics_offset(toy_run):
+    state = runio.load_checkpoint(toy_run / "checkpoint.pt")
+    assert state["metrics_offset"] == (toy_run / "metrics.jsonl").stat().st_size
+
+
+def test_resume_truncates_metrics_logged_after_the_checkpoint(toy_run, tmp_path, capsys):
+    run = _copy(toy_run, tmp_path)
+    with (run / "metrics.jsonl").open("a") as f:  # what a run killed after iteration 3's metrics left
+        f.write(json.dumps({"iteration": 3, "env_steps": 0, "episodes": 0}) + "\n" + '{"iterat')
+    assert main(["train", "--resume", str(run), "--iterations", "4", "--no-progress"]) == 0
+    assert [r["iteration"] for r in _rows(run)] == [1, 2, 3, 4]
+    assert all(r["env_steps"] > 0 for r in _rows(run))
+
+
+# --- untrusted files -----------------------------------------------------------------------------------------
+class _Evil:
+    """Unpickling this calls open(marker, 'w'): the file appears only if the loader runs code."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _evil_run(tmp_path: Path, task: str) -> tuple[Path, Path]:
+    """A run dir for `task` whose checkpoint.pt would create `marker` when unpickled."""
+    from dexteach.rl.config import small
+
+    run, marker = tmp_path / "evil", tmp_path / "marker"
+    run.mkdir()
+    cfg = small()
+    cfg.task = task
+    (run / "config.json").write_text(json.dumps(to_dict(cfg)))
+    (run / "run.json").write_text(json.dumps({"task": task, "demos": None, "replay_demos": None}))
+    torch.save({"iteration": 1, "ppo": {"policy": {"w": _Evil(marker)}}}, run / "checkpoint.pt")
+    return run, marker
+
+
+@pytest.mark.parametrize("how", ["eval", "train --resume", "demos synth --expert"])
+def test_crafted_checkpoint_is_refused_and_runs_nothing(tmp_path, how):
+    task = "toy" if how != "demos synth --expert" else "open_scissors"
+    run, marker = _evil_run(tmp_path, task)
+    args = {
+        "eval": ["eval", str(run), "--episodes", "1"],
+        "train --resume": ["train", "--resume", str(run), "--no-progress"],
+        "demos synth --expert": ["demos", "synth", "--task", task, "--expert", str(run), "--count", "1",
+                                 "--out", str(tmp_path / "d.npz")],
+    }[how]
+    out = _cli(*args)
+    err = out.stderr.strip()
+    assert out.returncode == 2 and err.count("\n") == 0, err
+    assert "checkpoint.pt: refused" in err and "(io.open)" in err
+    assert not marker.exists()
+
+
+def _bad_checkpoint(case: str, run: Path, tmp_path: Path) -> None:
+    ckpt = run / "checkpoint.pt"
+    data = ckpt.read_bytes()
+    if case == "empty":
+        ckpt.write_bytes(b"")
+    elif case == "truncated":
+        ckpt.write_bytes(data[: len(data) // 2])
+    elif case == "random bytes":
+        ckpt.write_bytes(np.random.default_rng(0).bytes(4096))
+    elif case == "a list":
+        torch.save([1, 2, 3], ckpt)
+    elif case == "old numpy pickle":  # numpy arrays pickled as such, as dexteach wrote them before
+        torch.save(runio.load_checkpoint(ckpt), ckpt)
+    elif case == "no policy":
+        torch.save({"iteration": 2, "ppo": {}}, ckpt)
+    elif case == "other net size":
+        other = tmp_path / "other"
+        assert _toy(other, "--cfg", "policy.actor_hidden=[16]") == 0
+        shutil.copy(other / "checkpoint.pt", ckpt)
+    elif case == "other task":  # the policy of a task with another observation size
+        state = runio.load_checkpoint(ckpt)
+        state["ppo"]["policy"] = ActorCritic(33, 2, PolicyConfig(actor_hidden=(256, 256, 128),
+                                                                 critic_hidden=(256, 256, 128))).state_dict()
+        runio.save_checkpoint(state, ckpt)
+    elif case == "other num envs":
+        other = tmp_path / "other"
+        assert main(["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--iterations", "2",
+                     "--num-envs", "4", "--out", str(other), "--no-progress", "--no-tensorboard"]) == 0
+        shutil.copy(other / "checkpoint.pt", ckpt)
+    else:
+        raise AssertionError(case)
+
+
+CHECKPOINT_CASES = {  # case -> what the one line says
+    "empty": "empty checkpoint file",
+    "truncated": "truncated or corrupt",
+    "random bytes": "checkpoint.pt: not a",
+    "old numpy pickle": "refused: the checkpoint asks to load a Python object (numpy.",
+    "a list": "holds a list",
+    "no policy": "no policy weights",
+    "other net size": "do not fit this run's network",
+    "other task": "do not fit this run's network",
+}
+RESUME_ONLY = {"other num envs": "observations are (4, 10), this run's env gives (8, 10)"}
+
+
+@pytest.mark.parametrize("command", ["eval", "train --resume"])
+@pytest.mark.parametrize("case", sorted(CHECKPOINT_CASES) + sorted(RESUME_ONLY))
+def test_bad_checkpoint_is_one_line(toy_run, tmp_path, capsys, case, command):
+    if case in RESUME_ONLY and command == "eval":
+        pytest.skip("eval builds its own env size")
+    run = _copy(toy_run, tmp_path)
+    _bad_checkpoint(case, run, tmp_path)
+    capsys.readouterr()
+    before = (run / "metrics.jsonl").read_bytes()
+    args = ["eval", str(run), "--episodes", "1"] if command == "eval" else ["train", "--resume", str(run),
+                                                                           "--iterations", "4", "--no-progress"]
+    assert main(args) == 2
+    err = _one_line_error(capsys)
+    assert str(run / "checkpoint.pt") in err and {**CHECKPOINT_CASES, **RESUME_ONLY}[case] in err, err
+    assert (run / "metrics.jsonl").read_bytes() == before
+
+
+def _edit_json(path: Path, change) -> None:
+    path.write_text(change(path.read_text()))
+
+
+RUN_FILE_CASES = {  # case -> (file, how to spoil it, what the line says)
+    "config truncated": ("config.json", lambda t: t[: len(t) // 2], "invalid JSON"),
+    "config empty": ("config.json", lambda t: "", "invalid JSON"),
+    "config binary": ("config.json", None, "not a text file"),
+    "config a list": ("config.json", lambda t: "[1, 2]", "expected a JSON object, got list"),
+    "config num_envs a string": ("config.json", lambda t: t.replace('"num_envs": 8', '"num_envs": "abc"'),
+                                 "num_envs = \"abc\" has the wrong type"),
+    "config ppo a number": ("config.json", lambda t: json.dumps({**json.loads(t), "ppo": 3}),
+                            "ppo: expected a JSON object, got int"),
+    "config method unknown": ("config.json", lambda t: t.replace('"method": "ppo"', '"method": "banana"'),
+                              "method = \"banana\" has the wrong type"),
+    "config hidden sizes a string": ("config.json", lambda t: json.dumps(
+        {**json.loads(t), "policy": {**json.loads(t)["policy"], "actor_hidden": "abc"}}), "actor_hidden"),
+    "run truncated": ("run.json", lambda t: t[:5], "invalid JSON"),
+    "run a string": ("run.json", lambda t: '"toy"', "expected a JSON object, got str"),
+    "run other task": ("run.json", lambda t: t.replace('"toy"', '"open_scissors"'), "does not match"),
+    "run demos a number": ("run.json", lambda t: json.dumps({**json.loads(t), "demos": 5}),
+                           "demos must be a path or null"),
+}
+
+
+@pytest.mark.parametrize("command", ["eval", "train --resume"])
+@pytest.mark.parametrize("case", sorted(RUN_FILE_CASES))
+def test_bad_run_file_is_one_line(toy_run, tmp_path, capsys, case, command):
+    run = _copy(toy_run, tmp_path)
+    name, change, says = RUN_FILE_CASES[case]
+    if change is None:
+        (run / name).write_bytes(b"\xff\xfe\x00garbage")
+    else:
+        _edit_json(run / name, change)
+    capsys.readouterr()
+    args = ["eval", str(run), "--episodes", "1"] if command == "eval" else ["train", "--resume", str(run),
+                                                                           "--no-progress"]
+    assert main(args) == 2
+    err = _one_line_error(capsys)
+    assert str(run / name) in err and says in err, err
+
+
+def test_checkpoint_holds_only_safe_types(toy_run):
+    """Every leaf of a checkpoint is a tensor or a plain value: weights_only loading needs no allow-list."""
+    raw = torch.load(toy_run / "checkpoint.pt", weights_only=True)
+
+    def leaves(v):
+        if isinstance(v, dict):
+            for x in v.values():
+                yield from leaves(x)
+        elif isinstance(v, list | tuple):
+            for x in v:
+                yield from leaves(x)
+        else:
+            yield v
+
+    kinds = {type(v) for v in leaves(raw)}
+    assert kinds <= {torch.Tensor, int, float, str, bool, type(None)}, kinds
+    state = runio.load_checkpoint(toy_run / "checkpoint.pt")
+    assert isinstance(state["rng"]["numpy"][1], np.ndarray)  # numpy arrays come back as arrays
+
+
+def test_pack_round_trip():
+    value = {"a": np.arange(4, dtype=np.uint32), "b": (np.float64(1.5), [np.zeros((2, 3))]), "c": None}
+    back = runio.unpack(runio.pack(value))
+    assert back["a"].dtype == np.uint32 and back["a"].tolist() == [0, 1, 2, 3]
+    assert back["b"][0] == 1.5 and type(back["b"][0]) is float and back["b"][1][0].shape == (2, 3)
+    assert back["c"] is None
