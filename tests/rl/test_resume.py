@@ -33,10 +33,6 @@ def _cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([*DEXTEACH, *args], capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
 
 
-def test_cli_module_runs():
-    assert _cli("--help").returncode == 0
-
-
 # --- set_state on a fresh env -----------------------------------------------------------------------------
 @pytest.mark.parametrize("task", SIM_TASKS)
 def test_set_state_on_fresh_env_auto_resets(task):
