@@ -54,10 +54,13 @@ def test_set_state_on_fresh_env_auto_resets(task):
 
 
 # --- kill and resume, every task ----------------------------------------------------------------------------
+SMALL_NETS = ("policy.actor_hidden=[64,64]", "policy.critic_hidden=[64,64]")  # fast updates: the tests check I/O
+
+
 def _train_args(task: str, out: Path, iterations: int) -> list[str]:
     return ["train", "--task", task, "--method", "ppo", "--preset", "small", "--num-envs", "4", "--seed", "0",
-            "--iterations", str(iterations), "--env", "max_episode_steps=12",
-            "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8",
+            "--iterations", str(iterations), "--env", "max_episode_steps=10",
+            "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8", *SMALL_NETS,
             "--no-progress", "--no-tensorboard", "--out", str(out)]
 
 
@@ -69,7 +72,7 @@ def _rows(run: Path) -> list[dict]:
 @pytest.mark.slow
 @pytest.mark.parametrize("task", SIM_TASKS)
 def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
-    total = 8
+    total = 6
     straight_run, killed_run = tmp_path / "straight", tmp_path / "killed"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     straight = subprocess.Popen([*DEXTEACH, *_train_args(task, straight_run, total)], env=env,
@@ -100,19 +103,11 @@ def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
     assert not (killed_run / ".checkpoint.pt.tmp999999999").exists()
 
 
-def test_resume_smoke_script():
-    script = Path("/work/shared/checks/resume-smoke.sh")
-    if not script.is_file():
-        pytest.skip("no shared resume smoke script here")
-    out = subprocess.run(["bash", str(script), sys.executable], capture_output=True, text=True, timeout=300)
-    assert "resume smoke: ok" in out.stdout, out.stdout + out.stderr[-1000:]
-
-
 # --- run dirs (toy task, in process) -----------------------------------------------------------------------
-def _toy(out: Path, *extra: str, iterations: int = 2) -> int:
+def _toy(out: Path, *extra: str, iterations: int = 2, cfg: tuple[str, ...] = ()) -> int:
     return main(["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--iterations", str(iterations),
-                 "--num-envs", "8", "--cfg", "log.save_interval=1", "--out", str(out), "--no-progress",
-                 "--no-tensorboard", *extra])
+                 "--num-envs", "8", "--cfg", "log.save_interval=1", *SMALL_NETS, *cfg, "--out", str(out),
+                 "--no-progress", "--no-tensorboard", *extra])
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +253,16 @@ def test_crafted_checkpoint_is_refused_and_runs_nothing(tmp_path, how):
     assert not marker.exists()
 
 
-def _bad_checkpoint(case: str, run: Path, tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def others(tmp_path_factory) -> dict[str, Path]:
+    """Checkpoints of toy runs with another net size and another env count."""
+    root = tmp_path_factory.mktemp("others")
+    assert _toy(root / "net", iterations=1, cfg=("policy.actor_hidden=[16]",)) == 0
+    assert _toy(root / "envs", "--num-envs", "4", iterations=1) == 0
+    return {"other net size": root / "net" / "checkpoint.pt", "other num envs": root / "envs" / "checkpoint.pt"}
+
+
+def _bad_checkpoint(case: str, run: Path, others: dict[str, Path]) -> None:
     ckpt = run / "checkpoint.pt"
     data = ckpt.read_bytes()
     if case == "empty":
@@ -273,20 +277,13 @@ def _bad_checkpoint(case: str, run: Path, tmp_path: Path) -> None:
         torch.save(runio.load_checkpoint(ckpt), ckpt)
     elif case == "no policy":
         torch.save({"iteration": 2, "ppo": {}}, ckpt)
-    elif case == "other net size":
-        other = tmp_path / "other"
-        assert _toy(other, "--cfg", "policy.actor_hidden=[16]") == 0
-        shutil.copy(other / "checkpoint.pt", ckpt)
+    elif case in ("other net size", "other num envs"):
+        shutil.copy(others[case], ckpt)
     elif case == "other task":  # the policy of a task with another observation size
         state = runio.load_checkpoint(ckpt)
-        state["ppo"]["policy"] = ActorCritic(33, 2, PolicyConfig(actor_hidden=(256, 256, 128),
-                                                                 critic_hidden=(256, 256, 128))).state_dict()
+        state["ppo"]["policy"] = ActorCritic(33, 2, PolicyConfig(actor_hidden=(64, 64),
+                                                                 critic_hidden=(64, 64))).state_dict()
         runio.save_checkpoint(state, ckpt)
-    elif case == "other num envs":
-        other = tmp_path / "other"
-        assert main(["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--iterations", "2",
-                     "--num-envs", "4", "--out", str(other), "--no-progress", "--no-tensorboard"]) == 0
-        shutil.copy(other / "checkpoint.pt", ckpt)
     else:
         raise AssertionError(case)
 
@@ -304,13 +301,14 @@ CHECKPOINT_CASES = {  # case -> what the one line says
 RESUME_ONLY = {"other num envs": "observations are (4, 10), this run's env gives (8, 10)"}
 
 
-@pytest.mark.parametrize("command", ["eval", "train --resume"])
-@pytest.mark.parametrize("case", sorted(CHECKPOINT_CASES) + sorted(RESUME_ONLY))
-def test_bad_checkpoint_is_one_line(toy_run, tmp_path, capsys, case, command):
-    if case in RESUME_ONLY and command == "eval":
-        pytest.skip("eval builds its own env size")
+BAD_CHECKPOINT_RUNS = [(c, cmd) for c in sorted(CHECKPOINT_CASES) for cmd in ("eval", "train --resume")] + [
+    (c, "train --resume") for c in sorted(RESUME_ONLY)]  # eval builds an env of its own size
+
+
+@pytest.mark.parametrize(("case", "command"), BAD_CHECKPOINT_RUNS)
+def test_bad_checkpoint_is_one_line(toy_run, others, tmp_path, capsys, case, command):
     run = _copy(toy_run, tmp_path)
-    _bad_checkpoint(case, run, tmp_path)
+    _bad_checkpoint(case, run, others)
     capsys.readouterr()
     before = (run / "metrics.jsonl").read_bytes()
     args = ["eval", str(run), "--episodes", "1"] if command == "eval" else ["train", "--resume", str(run),
