@@ -1,5 +1,6 @@
 import json
 import threading
+import time
 
 import torch
 
@@ -91,9 +92,8 @@ def test_metrics_and_run_dir_contents(cfg_factory, tmp_path):
 
 def test_missing_demos_waits_for_continue(cfg_factory, tmp_path):
     cfg = cfg_factory("ibc-rl", num_envs=4)
-    tmp_path.mkdir(exist_ok=True)
-    send_command(tmp_path, "continue")
     tr = Trainer(cfg, ToyVecEnv(4), run_dir=tmp_path)
+    _send_when_live(tmp_path, "continue")  # a command sent before the trainer started would be dropped as stale
     tr.train(1)
     kinds = [(e["event"], e["reason"]) for e in _all_events(tmp_path)]
     assert kinds[2][0] == "missing_demos" and "waiting" in kinds[2][1]
@@ -104,9 +104,8 @@ def test_missing_demos_waits_for_continue(cfg_factory, tmp_path):
 def test_missing_demos_add_demos_file_unblocks(cfg_factory, tmp_path):
     save_npz(tmp_path / "d.npz", toy_demos(3))
     run = tmp_path / "run"
-    run.mkdir()
-    send_command(run, "add-demos", str(tmp_path / "d.npz"))
     tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=run)
+    _send_when_live(run, "add-demos", str(tmp_path / "d.npz"))
     tr.train(1)
     kinds = [e["event"] for e in _all_events(run)]
     assert kinds.index("add_demos") < kinds.index("bc")
@@ -139,3 +138,16 @@ def _all_events(run_dir):
     for line in (run_dir / "metrics.jsonl").read_text().splitlines():
         out += json.loads(line).get("events", [])
     return out
+
+
+def _send_when_live(run_dir, cmd, arg=None):
+    """Send `cmd` from a thread as soon as the trainer marks the run live (as a teacher's terminal would)."""
+
+    def send():
+        for _ in range(2000):
+            if (run_dir / "trainer.json").is_file():
+                send_command(run_dir, cmd, arg)
+                return
+            time.sleep(0.005)
+
+    threading.Thread(target=send, daemon=True).start()

@@ -256,7 +256,13 @@ class EvalCmd:
 
 @dataclass
 class TeachCmd:
-    """Send a teacher command to a running ``dexteach train`` (polled once per iteration)."""
+    """Send a teacher command to a running ``dexteach train`` (polled once per iteration).
+
+    Checks before sending: RUN_DIR is a run dir, the command takes the argument given, and for add-demos that
+    PATH is a demo file for the run's task and dims. Says whether a trainer is listening (RUN_DIR/trainer.json);
+    when none is, the command is queued anyway (a trainer still starting up applies it; one started later
+    drops it as stale).
+    """
 
     run_dir: tyro.conf.Positional[Path]
     """Run dir of the training run."""
@@ -266,11 +272,25 @@ class TeachCmd:
     """Demo file for add-demos."""
 
     def run(self) -> int:
-        """Write the command file atomically; print where."""
-        from dexteach.rl.control import send_command
+        """Check, write the command file atomically; print where and whether a trainer listens."""
+        from dexteach.rl.control import is_run_dir, load_teacher_demos, send_command, trainer_status
 
-        if self.command == "add-demos" and (self.path is None or not self.path.exists()):
-            raise DexteachError(f"add-demos needs an existing demo file, got {self.path}")
+        if not self.run_dir.is_dir() or not is_run_dir(self.run_dir):
+            raise DexteachError(f"{self.run_dir} is not a run dir (no config.json / run.json): nothing sent")
+        if self.command == "add-demos":
+            if self.path is None:
+                raise DexteachError("add-demos needs a PATH to a demo file")
+            demos = load_teacher_demos(self.path, self.run_dir)
+            what = f"add-demos {self.path} ({demos.num_episodes} episode(s))"
+        elif self.path is not None:
+            raise DexteachError(f"{self.command} takes no PATH, got {self.path}")
+        else:
+            what = self.command
+        live, why = trainer_status(self.run_dir)
         written = send_command(self.run_dir, self.command, None if self.path is None else str(self.path))
-        print(f"sent {self.command} -> {written}")
+        if live:
+            print(f"sent {what} -> {written} ({why}; it polls once per iteration)")
+        else:
+            print(f"queued {what} -> {written}, but no trainer is listening: {why}. "
+                  "A trainer starting up now applies it; one started later drops it as stale.")
         return 0

@@ -5,6 +5,16 @@ dot-file in the same folder, then ``os.replace``) so the trainer never reads hal
 the folder once per iteration (and every ``poll_seconds`` while paused or waiting for demos), applies the
 files in name order (names start with a nanosecond timestamp) and deletes each one it applied. In-process
 callers use `CommandInbox.put` instead; both routes end in the same queue.
+
+Nothing a sender writes may stop or hang a run: the inbox reads only regular files of at most `MAX_BYTES`
+(opened non-blocking, no symlinks followed) and moves anything else (directories, FIFOs, symlinks, bad JSON,
+unknown commands, wrong argument types) to ``commands/rejected/``, reporting each one as a ``command_rejected``
+notice. Files written before the trainer's process started are stale (they were sent while no trainer
+listened): they are deleted and reported as ``command_dropped``.
+
+Liveness: while a trainer runs it keeps ``RUN_DIR/trainer.json`` (pid, host, start time, state, heartbeat)
+and marks it stopped on exit; `trainer_status` reads it for ``teach-cmd``. ``RUN_DIR/env.json`` keeps what
+a sender needs to check demos without building the env (task, obs_dim, action_dim, subtasks).
 """
 
 from __future__ import annotations
@@ -12,19 +22,48 @@ from __future__ import annotations
 import json
 import os
 import queue
+import socket
+import stat
 import time
 from pathlib import Path
+from typing import Any
 
 from dexteach.errors import DexteachError, check_choice
+from dexteach.rl.demos import DemoData, load_demo_source
 
 COMMAND_NAMES = ("replay", "next-subtask", "pause", "resume", "add-demos", "continue")
 COMMANDS_DIR = "commands"
+REJECTED_DIR = "rejected"
+TRAINER_FILE = "trainer.json"
+ENV_FILE = "env.json"
+MAX_BYTES = 64 * 1024  # a command is a few dozen bytes; anything bigger is not one
+REMOTE_HEARTBEAT_S = 600.0  # a trainer on another host counts as live while its heartbeat is this fresh
+_IMPORTED = time.time()
 
 
-def _check(cmd: str, arg: str | None) -> None:
+def _check(cmd: object, arg: object) -> None:
+    """One-line error unless (cmd, arg) is a valid command: add-demos takes a path string, the others nothing."""
     check_choice("teach command", cmd, COMMAND_NAMES)
-    if cmd == "add-demos" and not arg:
-        raise DexteachError("add-demos needs a PATH to a demo file")
+    if cmd == "add-demos":
+        if not isinstance(arg, str) or not arg:
+            raise DexteachError(f"add-demos needs a PATH string to a demo file, got {arg!r}")
+    elif arg is not None:
+        raise DexteachError(f"{cmd} takes no argument, got {arg!r}")
+
+
+def process_start_time(pid: int | None = None) -> float:
+    """Wall-clock start of process `pid` (default this one) from /proc; elsewhere, when dexteach.rl loaded."""
+    try:
+        fields = Path(f"/proc/{pid or 'self'}/stat").read_text().rsplit(")", 1)[1].split()
+        boot = next(int(x.split()[1]) for x in Path("/proc/stat").read_text().splitlines() if x.startswith("btime"))
+        return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22 of stat: start time in clock ticks
+    except (OSError, ValueError, IndexError, StopIteration):
+        return _IMPORTED if pid is None else float("nan")
+
+
+def is_run_dir(run_dir: Path) -> bool:
+    """A run dir holds config.json or run.json (written when a training starts)."""
+    return (run_dir / "config.json").is_file() or (run_dir / "run.json").is_file()
 
 
 def send_command(run_dir: str | Path, cmd: str, arg: str | None = None) -> Path:
@@ -33,6 +72,8 @@ def send_command(run_dir: str | Path, cmd: str, arg: str | None = None) -> Path:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise DexteachError(f"run dir not found: {run_dir}")
+    if not is_run_dir(run_dir):
+        raise DexteachError(f"{run_dir} is not a run dir (no config.json / run.json): nothing sent")
     if cmd == "add-demos":
         arg = str(Path(arg).resolve())  # the trainer may run in another working directory
     folder = run_dir / COMMANDS_DIR
@@ -44,31 +85,203 @@ def send_command(run_dir: str | Path, cmd: str, arg: str | None = None) -> Path:
     return folder / name
 
 
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def run_env_info(run_dir: str | Path) -> dict[str, Any] | None:
+    """RUN_DIR/env.json (task, obs_dim, action_dim, subtasks) as the trainer wrote it, or None."""
+    return _read_json(Path(run_dir) / ENV_FILE)
+
+
+def trainer_status(run_dir: str | Path) -> tuple[bool, str]:
+    """(live, why): whether a trainer listens on RUN_DIR/commands now, and a short account of it."""
+    info = _read_json(Path(run_dir) / TRAINER_FILE)
+    if info is None:
+        return False, "no trainer has marked this run live (trainer.json missing)"
+    pid, host = info.get("pid"), info.get("host")
+    age = time.time() - float(info.get("heartbeat", 0.0))
+    if info.get("state") == "stopped":
+        return False, f"its trainer (pid {pid} on {host}) stopped at {_clock(info.get('stopped', 0.0))}"
+    if host == socket.gethostname():
+        started = process_start_time(int(pid)) if isinstance(pid, int) else float("nan")
+        if not abs(started - float(info.get("started", 0.0))) < 2.0:  # gone, or the pid was reused
+            return False, f"its trainer pid {pid} is gone (killed?); last heartbeat {age:.0f} s ago"
+        return True, f"trainer pid {pid} is {info.get('state')}, iteration {info.get('iteration')}"
+    if age > REMOTE_HEARTBEAT_S:
+        return False, f"its trainer on {host} has not beaten for {age:.0f} s"
+    return True, f"trainer pid {pid} on {host} beat {age:.0f} s ago"
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symlink"), (stat.S_ISFIFO, "a FIFO")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def load_teacher_demos(path: str | Path, run_dir: str | Path | None = None, **expect: Any) -> DemoData:
+    """Load the demo file of an add-demos command and check it against the run; one-line error otherwise.
+
+    `expect` holds what is known of the run (task, obs_dim, action_dim, subtasks); by default it is read from
+    RUN_DIR/env.json (dims, written by the trainer) and RUN_DIR/config.json (task). Unknown items are skipped.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise DexteachError(f"demo file not found: {p}")
+    if not p.is_file():
+        raise DexteachError(f"{p} is {_kind(os.stat(p).st_mode)}, not a demo file")
+    if run_dir is not None and not expect:
+        expect = {**(run_env_info(run_dir) or {})}
+        expect.setdefault("task", (_read_json(Path(run_dir) / "config.json") or {}).get("task"))
+    try:
+        demos = load_demo_source(p)
+    except DexteachError:
+        raise
+    except Exception as exc:  # a garbage file can fail in numpy, zipfile or h5py in many ways: all mean "not demos"
+        raise DexteachError(f"{p} is not a demo file ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+    task, subtasks = expect.get("task"), tuple(expect.get("subtasks") or ())
+    if task and demos.task and demos.task != task:
+        raise DexteachError(f"{p} holds demos for task {demos.task!r}, but the run trains {task!r}")
+    for key in ("obs_dim", "action_dim"):
+        want = expect.get(key)
+        if want is not None and getattr(demos, key) != want:
+            raise DexteachError(f"{p} has {key} {getattr(demos, key)}, but the run's env has {key} {want}")
+    if subtasks and demos.subtasks and tuple(demos.subtasks) != subtasks:
+        raise DexteachError(f"{p} has subtasks {tuple(demos.subtasks)}, but the run's env has {subtasks}")
+    if demos.num_episodes == 0:
+        raise DexteachError(f"{p} holds no episodes")
+    return demos
+
+
+def _clock(t: float) -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(t)))
+
+
 class CommandInbox:
-    """Collects commands from the in-process queue and, when a run dir is given, from RUN_DIR/commands."""
+    """Collects commands from the in-process queue and, when a run dir is given, from RUN_DIR/commands.
+
+    `poll` returns the valid commands; `notices` collects ``(event, reason, data)`` for what it rejected or
+    dropped, for the trainer to log. `beat` keeps RUN_DIR/trainer.json fresh and `close` marks it stopped.
+    """
 
     def __init__(self, run_dir: str | Path | None = None):
-        self.folder = None if run_dir is None else Path(run_dir) / COMMANDS_DIR
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.folder = None if self.run_dir is None else self.run_dir / COMMANDS_DIR
+        self.started = process_start_time()
+        self.notices: list[tuple[str, str, dict[str, Any]]] = []
         self._queue: queue.Queue[tuple[str, str | None]] = queue.Queue()
+        self._ignored: set[str] = set()  # rejected entries that could not be moved aside: reported once
+        self._live: dict[str, Any] | None = None
+        self._last_beat = 0.0
 
     def put(self, cmd: str, arg: str | None = None) -> None:
-        """Queue a command in process (thread-safe)."""
+        """Queue a command in process (thread-safe); a bad one raises `DexteachError` here."""
         _check(cmd, arg)
         self._queue.put((cmd, arg))
 
     def poll(self) -> list[tuple[str, str | None]]:
-        """All pending commands, oldest first; files are deleted once read. Bad files are skipped."""
+        """All pending commands, oldest first; files are deleted once read, bad ones moved aside (see notices)."""
         out: list[tuple[str, str | None]] = []
         while not self._queue.empty():
             out.append(self._queue.get_nowait())
-        if self.folder is not None and self.folder.is_dir():
-            for path in sorted(self.folder.glob("[0-9]*.json")):
-                try:
-                    msg = json.loads(path.read_text())
-                    cmd, arg = str(msg["cmd"]), msg.get("arg")
-                    _check(cmd, arg)
-                    out.append((cmd, arg))
-                except (OSError, ValueError, KeyError, TypeError, DexteachError):
-                    pass
-                path.unlink(missing_ok=True)
+        if self.folder is None or not self.folder.is_dir():
+            return out
+        try:
+            names = sorted(e.name for e in os.scandir(self.folder) if not e.name.startswith("."))
+        except OSError:
+            return out
+        for name in names:
+            if name == REJECTED_DIR or name in self._ignored:
+                continue
+            try:
+                msg = self._take(self.folder / name)
+            except DexteachError as exc:
+                self._reject(name, str(exc))
+                continue
+            if msg is not None:
+                out.append(msg)
         return out
+
+    def _take(self, path: Path) -> tuple[str, str | None] | None:
+        """Read and delete one command file; None when it was stale (dropped); DexteachError when malformed."""
+        try:
+            st = os.lstat(path)
+        except FileNotFoundError:
+            return None
+        if not stat.S_ISREG(st.st_mode):
+            raise DexteachError(f"{_kind(st.st_mode)}, not a regular file")
+        if st.st_size > MAX_BYTES:
+            raise DexteachError(f"{st.st_size} bytes, more than a command's {MAX_BYTES}")
+        try:  # O_NONBLOCK and O_NOFOLLOW: a file swapped for a FIFO or a link after lstat cannot block or escape
+            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0))
+            with os.fdopen(fd, "rb") as f:
+                if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                    raise DexteachError("not a regular file")
+                raw = f.read(MAX_BYTES + 1)
+        except OSError as exc:
+            raise DexteachError(f"unreadable ({exc.strerror})") from None
+        try:
+            msg = json.loads(raw)
+        except (ValueError, RecursionError):
+            raise DexteachError("not JSON") from None
+        if not isinstance(msg, dict) or "cmd" not in msg:
+            raise DexteachError('not a JSON object {"cmd": ..., "arg": ...}')
+        cmd, arg = msg["cmd"], msg.get("arg")
+        _check(cmd, arg)
+        path.unlink(missing_ok=True)
+        if st.st_mtime < self.started:
+            self.notices.append(("command_dropped", f"{path.name}: {cmd} {arg or ''}".rstrip()
+                                 + " was sent before this trainer started", {"file": path.name}))
+            return None
+        return cmd, arg
+
+    def _reject(self, name: str, why: str) -> None:
+        """Move a malformed entry to commands/rejected/ (loses nothing) and report it once."""
+        assert self.folder is not None
+        where = "moved to commands/rejected/"
+        try:
+            (self.folder / REJECTED_DIR).mkdir(exist_ok=True)
+            os.replace(self.folder / name, self.folder / REJECTED_DIR / name)
+        except OSError as exc:
+            self._ignored.add(name)
+            where = f"left in place, ignored ({exc.strerror})"
+        self.notices.append(("command_rejected", f"{name}: {why}; {where}", {"file": name}))
+
+    # --- liveness ---------------------------------------------------------------------------------------
+    def beat(self, state: str, iteration: int, env_info: dict[str, Any] | None = None) -> None:
+        """Mark the run live in RUN_DIR/trainer.json (at most every 2 s unless the state changes)."""
+        if self.run_dir is None:
+            return
+        now = time.time()
+        if self._live is None:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            self._live = {"pid": os.getpid(), "host": socket.gethostname(), "started": self.started}
+            if env_info is not None:
+                _write_json(self.run_dir / ENV_FILE, env_info)
+        elif self._live.get("state") == state and now - self._last_beat < 2.0:
+            return
+        self._live.update(state=state, iteration=iteration, heartbeat=now)
+        self._last_beat = now
+        _write_json(self.run_dir / TRAINER_FILE, self._live)
+
+    def close(self) -> None:
+        """Mark RUN_DIR/trainer.json stopped (the trainer exited, normally or by an exception)."""
+        if self.run_dir is None or self._live is None:
+            return
+        self._live.update(state="stopped", stopped=time.time(), heartbeat=time.time())
+        try:
+            _write_json(self.run_dir / TRAINER_FILE, self._live)
+        except OSError:
+            pass
+        self._live = None

@@ -31,11 +31,14 @@ from dexteach.rl import runio
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import BehaviourCloning
 from dexteach.rl.config import TrainConfig, to_dict
-from dexteach.rl.control import CommandInbox
+from dexteach.rl.control import CommandInbox, load_teacher_demos
 from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
 from dexteach.rl.ppo import PPO
 from dexteach.rl.schedule import default_plugins
 from dexteach.threads import num_threads
+
+# events printed on stderr even without the progress bar: what a teacher watching the log must see
+LOUD_EVENTS = frozenset({"missing_demos", "paused", "command", "add_demos", "command_rejected", "command_dropped"})
 
 
 class Trainer:
@@ -82,34 +85,63 @@ class Trainer:
 
     # --- events and teacher commands ---------------------------------------------------------------------
     def log_event(self, kind: str, reason: str, **data: Any) -> None:
-        """Record a schedule event (shown in metrics.jsonl, TensorBoard text and above the progress bar)."""
+        """Record a schedule event (metrics.jsonl, TensorBoard text); print it on stderr when it matters.
+
+        With the progress bar every event is printed above it; without, only the `LOUD_EVENTS` (the ones a
+        teacher must see: waiting, missing demos, accepted, rejected or dropped commands), one line each.
+        """
         event = {"iteration": self.iteration, "event": kind, "reason": reason, **data}
         self.events.append(event)
         if self.cfg.log.progress:
             tqdm.write(f"[it {self.iteration}] {kind}: {reason}", file=sys.stderr)
+        elif kind in LOUD_EVENTS:
+            print(f"[it {self.iteration}] {kind}: {reason}", file=sys.stderr, flush=True)
 
     def send(self, cmd: str, arg: str | None = None) -> None:
         """In-process teacher command: replay, next-subtask, pause, resume, add-demos PATH, continue."""
         self.inbox.put(cmd, arg)
 
-    def poll_commands(self) -> None:
-        """Apply every pending command (from `send` and RUN_DIR/commands)."""
-        for cmd, arg in self.inbox.poll():
-            self.log_event("command", f"teacher: {cmd}" + (f" {arg}" if arg else ""))
-            if cmd == "pause":
-                self.paused = True
-            elif cmd == "resume":
-                self.paused = False
-            elif cmd == "continue":
-                self._continue, self.paused = True, False
-            elif cmd == "replay":
-                self.replay(reason="teacher")
-            elif cmd == "next-subtask":
-                if self.subtask is not None and self.subtask < len(self.env.subtasks) - 1:
-                    self.set_subtask(self.subtask + 1, reason="teacher")
-            elif cmd == "add-demos":
-                self.add_demos(load_demo_source(arg))
-                self.added_demo_paths.append(str(arg))
+    def poll_commands(self, state: str = "training") -> None:
+        """Apply every pending command (from `send` and RUN_DIR/commands); a failing one is logged, not raised.
+
+        Also keeps RUN_DIR/trainer.json fresh (`state`: training, paused, waiting for demos).
+        """
+        self._mark_live(state)
+        commands = self.inbox.poll()
+        for kind, reason, data in self.inbox.notices:
+            self.log_event(kind, reason, **data)
+        self.inbox.notices.clear()
+        for cmd, arg in commands:
+            try:
+                self._apply(cmd, arg)
+            except Exception as exc:  # a teacher's mistake must never end the run
+                why = str(exc) if isinstance(exc, DexteachError) else f"{type(exc).__name__}: {exc}"
+                self.log_event("command_rejected", f"teacher: {cmd}" + (f" {arg}" if arg else "") + f": {why}")
+
+    def _mark_live(self, state: str) -> None:
+        env = self.env
+        self.inbox.beat(state, self.iteration, {"task": self.cfg.task, "obs_dim": env.obs_dim,
+                                                "action_dim": env.action_dim, "subtasks": list(env.subtasks)})
+
+    def _apply(self, cmd: str, arg: str | None) -> None:
+        if cmd == "add-demos":  # checked before it is logged as accepted
+            extra = load_teacher_demos(arg, task=self.cfg.task, obs_dim=self.env.obs_dim,
+                                       action_dim=self.env.action_dim, subtasks=tuple(self.env.subtasks))
+        self.log_event("command", f"teacher: {cmd}" + (f" {arg}" if arg else ""))
+        if cmd == "pause":
+            self.paused = True
+        elif cmd == "resume":
+            self.paused = False
+        elif cmd == "continue":
+            self._continue, self.paused = True, False
+        elif cmd == "replay":
+            self.replay(reason="teacher")
+        elif cmd == "next-subtask":
+            if self.subtask is not None and self.subtask < len(self.env.subtasks) - 1:
+                self.set_subtask(self.subtask + 1, reason="teacher")
+        elif cmd == "add-demos":
+            self.add_demos(extra)
+            self.added_demo_paths.append(str(arg))
 
     def add_demos(self, extra: DemoData) -> None:
         """Add demonstrations to D (and D_m when it is the same set); thresholds are recomputed."""
@@ -119,10 +151,11 @@ class Trainer:
         self.demos_version += 1
         self.log_event("add_demos", f"{extra.num_episodes} demo(s) added")
 
-    def _wait(self, until) -> None:
+    def _wait(self, until, state: str) -> None:
         while not until():
             time.sleep(self.cfg.log.poll_seconds)
-            self.poll_commands()
+            self.poll_commands(state)
+            self._flush_events()
 
     # --- schedule actions (used by plug-ins) ---------------------------------------------------------------
     def set_subtask(self, subtask: int, reason: str) -> None:
@@ -161,12 +194,10 @@ class Trainer:
             self._continue = False
             if self.cfg.curriculum.on_missing_demos == "wait":
                 where = self.run_dir if self.run_dir is not None else "RUN_DIR"
-                self.log_event(
-                    "missing_demos",
-                    f"no demos for {what}: waiting; run `dexteach teach-cmd {where} add-demos PATH` or `... continue`",
-                )
+                hint = f"run `dexteach teach-cmd {where} add-demos PATH` or `... continue`"
+                self.log_event("missing_demos", f"{self._no_demos(what)}: waiting; {hint}")
                 self._flush_events()
-                self._wait(lambda: self._continue or self._arrays(self.demos, subtask) is not None)
+                self._wait(lambda: self._continue or self._arrays(self.demos, subtask) is not None, "waiting for demos")
                 data = self._arrays(self.demos, subtask)
             if data is None:
                 self.log_event("missing_demos", f"no demos for {what}: continuing without BC")
@@ -177,6 +208,14 @@ class Trainer:
         stats = self.bc.fit(data[0], data[1], epochs)
         self.log_event("bc", reason, subtask=subtask, epochs=epochs, pairs=int(data[0].shape[0]), **stats)
         return stats
+
+    def _no_demos(self, what: str) -> str:
+        """Why BC has no data for `what`: no demo set, an empty one, or none of its pairs in this subtask."""
+        if self.demos is None:
+            return f"no demos for {what} (no demo set given)"
+        if self.demos.num_episodes == 0:
+            return f"no demos for {what} (the demo set holds 0 episodes)"
+        return f"no demos for {what} (0 (obs, action) pairs in the {self.demos.num_episodes} demo episode(s))"
 
     def replay(self, reason: str) -> dict[str, float] | None:
         """Active demo replay: BC on D_m^i (replay demos, default D^i) for n'_e epochs."""
@@ -252,7 +291,7 @@ class Trainer:
         if self.paused:
             self.log_event("paused", "waiting for teach-cmd resume")
             self._flush_events()
-            self._wait(lambda: not self.paused)
+            self._wait(lambda: not self.paused, "paused")
         t0 = time.perf_counter()
         roll = self._rollout()
         losses = self.ppo.update()
@@ -284,6 +323,7 @@ class Trainer:
         bar = tqdm(total=total, initial=self.iteration, disable=not self.cfg.log.progress, desc="train")
         metrics: dict[str, Any] = {}
         try:
+            self._mark_live("starting")
             while self.iteration < total:
                 metrics = self.iterate()
                 r = metrics["mean_episode_return"]
@@ -297,6 +337,7 @@ class Trainer:
                 self.save()
         finally:
             bar.close()
+            self.inbox.close()  # RUN_DIR/trainer.json: stopped (teach-cmd then says no trainer listens)
             if self._writer is not None:
                 self._writer.close()
                 self._writer = None
