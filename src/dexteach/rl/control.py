@@ -55,9 +55,9 @@ def process_start_time(pid: int | None = None) -> float:
     """Wall-clock start of process `pid` (default this one) from /proc; elsewhere, when dexteach.rl loaded."""
     try:
         fields = Path(f"/proc/{pid or 'self'}/stat").read_text().rsplit(")", 1)[1].split()
-        boot = next(int(x.split()[1]) for x in Path("/proc/stat").read_text().splitlines() if x.startswith("btime"))
+        boot = time.time() - float(Path("/proc/uptime").read_text().split()[0])  # 10 ms resolution
         return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22 of stat: start time in clock ticks
-    except (OSError, ValueError, IndexError, StopIteration):
+    except (OSError, ValueError, IndexError):
         return _IMPORTED if pid is None else float("nan")
 
 
@@ -275,11 +275,11 @@ class CommandInbox:
         self._last_beat = now
         _write_json(self.run_dir / TRAINER_FILE, self._live)
 
-    def close(self) -> None:
+    def close(self, iteration: int) -> None:
         """Mark RUN_DIR/trainer.json stopped (the trainer exited, normally or by an exception)."""
         if self.run_dir is None or self._live is None:
             return
-        self._live.update(state="stopped", stopped=time.time(), heartbeat=time.time())
+        self._live.update(state="stopped", iteration=iteration, stopped=time.time(), heartbeat=time.time())
         try:
             _write_json(self.run_dir / TRAINER_FILE, self._live)
         except OSError:

@@ -152,6 +152,7 @@ class Trainer:
         self.log_event("add_demos", f"{extra.num_episodes} demo(s) added")
 
     def _wait(self, until, state: str) -> None:
+        self._mark_live(state)
         while not until():
             time.sleep(self.cfg.log.poll_seconds)
             self.poll_commands(state)
@@ -337,7 +338,7 @@ class Trainer:
                 self.save()
         finally:
             bar.close()
-            self.inbox.close()  # RUN_DIR/trainer.json: stopped (teach-cmd then says no trainer listens)
+            self.inbox.close(self.iteration)  # RUN_DIR/trainer.json: stopped (teach-cmd then says no trainer listens)
             if self._writer is not None:
                 self._writer.close()
                 self._writer = None
