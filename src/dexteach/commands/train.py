@@ -275,7 +275,9 @@ class TeachCmd:
         """Check, write the command file atomically; print where and whether a trainer listens."""
         from dexteach.rl.control import is_run_dir, load_teacher_demos, send_command, trainer_status
 
-        if not self.run_dir.is_dir() or not is_run_dir(self.run_dir):
+        if not self.run_dir.is_dir():
+            raise DexteachError(f"run dir not found: {self.run_dir}")
+        if not is_run_dir(self.run_dir):
             raise DexteachError(f"{self.run_dir} is not a run dir (no config.json / run.json): nothing sent")
         if self.command == "add-demos":
             if self.path is None:
