@@ -19,6 +19,7 @@ a sender needs to check demos without building the env (task, obs_dim, action_di
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -181,7 +182,7 @@ class CommandInbox:
         self.started = process_start_time()
         self.notices: list[tuple[str, str, dict[str, Any]]] = []
         self._queue: queue.Queue[tuple[str, str | None]] = queue.Queue()
-        self._ignored: set[str] = set()  # rejected entries that could not be moved aside: reported once
+        self._ignored: set[str] = set()  # entries that could not be moved aside or deleted: seen once
         self._live: dict[str, Any] | None = None
         self._last_beat = 0.0
 
@@ -224,11 +225,13 @@ class CommandInbox:
         if st.st_size > MAX_BYTES:
             raise DexteachError(f"{st.st_size} bytes, more than a command's {MAX_BYTES}")
         try:  # O_NONBLOCK and O_NOFOLLOW: a file swapped for a FIFO or a link after lstat cannot block or escape
-            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0))
+            fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0))
             with os.fdopen(fd, "rb") as f:
                 if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
                     raise DexteachError("not a regular file")
                 raw = f.read(MAX_BYTES + 1)
+        except FileNotFoundError:  # taken away since the listing
+            return None
         except OSError as exc:
             raise DexteachError(f"unreadable ({exc.strerror})") from None
         try:
@@ -239,7 +242,10 @@ class CommandInbox:
             raise DexteachError('not a JSON object {"cmd": ..., "arg": ...}')
         cmd, arg = msg["cmd"], msg.get("arg")
         _check(cmd, arg)
-        path.unlink(missing_ok=True)
+        try:
+            path.unlink(missing_ok=True)
+        except OSError:  # cannot delete it: apply it once all the same
+            self._ignored.add(path.name)
         if st.st_mtime < self.started:
             self.notices.append(("command_dropped", f"{path.name}: {cmd} {arg or ''}".rstrip()
                                  + " was sent before this trainer started", {"file": path.name}))
@@ -268,20 +274,20 @@ class CommandInbox:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             self._live = {"pid": os.getpid(), "host": socket.gethostname(), "started": self.started}
             if env_info is not None:
-                _write_json(self.run_dir / ENV_FILE, env_info)
+                with contextlib.suppress(OSError):
+                    _write_json(self.run_dir / ENV_FILE, env_info)
         elif self._live.get("state") == state and now - self._last_beat < 2.0:
             return
         self._live.update(state=state, iteration=iteration, heartbeat=now)
         self._last_beat = now
-        _write_json(self.run_dir / TRAINER_FILE, self._live)
+        with contextlib.suppress(OSError):  # liveness is advice for teach-cmd: a full disk must not end the run
+            _write_json(self.run_dir / TRAINER_FILE, self._live)
 
     def close(self, iteration: int) -> None:
         """Mark RUN_DIR/trainer.json stopped (the trainer exited, normally or by an exception)."""
         if self.run_dir is None or self._live is None:
             return
         self._live.update(state="stopped", iteration=iteration, stopped=time.time(), heartbeat=time.time())
-        try:
+        with contextlib.suppress(OSError):
             _write_json(self.run_dir / TRAINER_FILE, self._live)
-        except OSError:
-            pass
         self._live = None
