@@ -160,9 +160,18 @@ def test_liveness_file(cfg_factory, tmp_path):
     run = tmp_path / "run"
     tr = _trainer(cfg_factory, run)
     seen = {}
-    tr.send("pause")  # the trainer pauses at the first iteration; read trainer.json while it waits
-    threading.Timer(1.0, lambda: (seen.update(json.loads((run / "trainer.json").read_text())),
-                                  tr.send("resume"))).start()
+
+    def watch():  # read trainer.json while the trainer waits, then let it go on
+        for _ in range(6000):
+            if (run / "trainer.json").is_file():
+                seen.update(json.loads((run / "trainer.json").read_text()))
+                if seen["state"] == "paused":
+                    break
+            time.sleep(0.01)
+        tr.send("resume")
+
+    tr.send("pause")  # the trainer pauses at the first iteration
+    threading.Thread(target=watch, daemon=True).start()
     _train_guarded(tr, 1, run)
     assert seen["state"] == "paused" and seen["pid"] == os.getpid() and seen["heartbeat"] >= seen["started"]
     final = json.loads((run / "trainer.json").read_text())

@@ -2,7 +2,8 @@
 
 Envs come from `make_env`: ``--task toy`` is `dexteach.rl.toy.ToyVecEnv` (no simulator needed), every other
 task goes through ``dexteach.make_vec`` (imported lazily). A run dir holds config.json (the resolved
-`TrainConfig`), run.json (task, demo paths), git.txt, metrics.jsonl, tb/, checkpoint.pt and commands/.
+`TrainConfig`), run.json (task, demo paths), git.txt, metrics.jsonl, tb/, checkpoint.pt, commands/ (teacher
+commands), trainer.json (is a trainer live) and env.json (task and dims, for teach-cmd's checks).
 """
 
 from __future__ import annotations
