@@ -2,7 +2,8 @@
 
 Envs come from `make_env`: ``--task toy`` is `dexteach.rl.toy.ToyVecEnv` (no simulator needed), every other
 task goes through ``dexteach.make_vec`` (imported lazily). A run dir holds config.json (the resolved
-`TrainConfig`), run.json (task, demo paths), git.txt, metrics.jsonl, tb/, checkpoint.pt and commands/.
+`TrainConfig`), run.json (task, demo paths), git.txt, metrics.jsonl, tb/, checkpoint.pt, commands/ (teacher
+commands), trainer.json (is a trainer live) and env.json (task and dims, for teach-cmd's checks).
 """
 
 from __future__ import annotations
@@ -53,15 +54,19 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
 
 
 def load_run_demos(spec: str, cfg: Any, where: str) -> tuple[Any, dict[str, Any]]:
-    """Demos as the run uses them (Algorithm 1 lines 3-5), plus what the ``demos`` event reports.
-
-    Load ``spec`` (``PATH`` or ``PATH:0,2,5``); for a simulator task, rescore them under the run's task config
-    when its reward, layout or other scoring fields differ from the recording's (`dexteach.demos.rescore`); then
-    filter them with ``cfg.filter`` (eq 15-16; ``method='none'`` keeps the raw actions, recorded as such).
-    """
+    """Load ``spec`` (``PATH`` or ``PATH:0,2,5``) and `prepare_run_demos` them."""
     from dexteach.rl.demos import load_demo_source
 
-    demos = load_demo_source(spec)
+    return prepare_run_demos(load_demo_source(spec), spec, cfg, where)
+
+
+def prepare_run_demos(demos: Any, spec: str, cfg: Any, where: str) -> tuple[Any, dict[str, Any]]:
+    """Demos as the run uses them (Algorithm 1 lines 3-5), plus what the ``demos`` event reports.
+
+    For a simulator task, rescore them under the run's task config when its reward, layout or other scoring
+    fields differ from the recording's (`dexteach.demos.rescore`); then filter them with ``cfg.filter`` (eq 15-16;
+    ``method='none'`` keeps the raw actions, recorded as such). The trainer uses the same for added demos.
+    """
     info: dict[str, Any] = {"source": str(spec), "episodes": demos.num_episodes}
     if cfg.task != "toy":
         import dataclasses
@@ -286,7 +291,8 @@ class TrainCmd:
                     loaded[key] = load_run_demos(run[key], cfg, f"--{key.replace('_', '-')} {run[key]}")
         demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
         env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
-        trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out)
+        trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out,
+                          prepare_demos=lambda d, spec: prepare_run_demos(d, spec, cfg, f"add-demos {spec}")[0])
         if state is not None:
             trainer.restore(state, out / CHECKPOINT)
         elif self.force:
@@ -411,7 +417,13 @@ class EvalCmd:
 
 @dataclass
 class TeachCmd:
-    """Send a teacher command to a running ``dexteach train`` (polled once per iteration)."""
+    """Send a teacher command to a running ``dexteach train`` (polled once per iteration).
+
+    Checks before sending: RUN_DIR is a run dir, the command takes the argument given, and for add-demos that
+    PATH is a demo file for the run's task and dims. Says whether a trainer is listening (RUN_DIR/trainer.json);
+    when none is, the command is queued anyway (a trainer still starting up applies it; one started later
+    drops it as stale).
+    """
 
     run_dir: tyro.conf.Positional[Path]
     """Run dir of the training run."""
@@ -421,12 +433,27 @@ class TeachCmd:
     """Demo file for add-demos."""
 
     def run(self) -> int:
-        """Write the command file atomically; print where."""
-        from dexteach.demos.selector import spec_exists
-        from dexteach.rl.control import send_command
+        """Check, write the command file atomically; print where and whether a trainer listens."""
+        from dexteach.rl.control import is_run_dir, load_teacher_demos, send_command, trainer_status
 
-        if self.command == "add-demos" and (self.path is None or not spec_exists(self.path)):
-            raise DexteachError(f"add-demos needs an existing demo file, got {self.path}")
+        if not self.run_dir.is_dir():
+            raise DexteachError(f"run dir not found: {self.run_dir}")
+        if not is_run_dir(self.run_dir):
+            raise DexteachError(f"{self.run_dir} is not a run dir (no config.json / run.json): nothing sent")
+        if self.command == "add-demos":
+            if self.path is None:
+                raise DexteachError("add-demos needs a PATH to a demo file")
+            demos = load_teacher_demos(self.path, self.run_dir)
+            what = f"add-demos {self.path} ({demos.num_episodes} episode(s))"
+        elif self.path is not None:
+            raise DexteachError(f"{self.command} takes no PATH, got {self.path}")
+        else:
+            what = self.command
+        live, why = trainer_status(self.run_dir)
         written = send_command(self.run_dir, self.command, None if self.path is None else str(self.path))
-        print(f"sent {self.command} -> {written}")
+        if live:
+            print(f"sent {what} -> {written} ({why}; it polls once per iteration)")
+        else:
+            print(f"queued {what} -> {written}, but no trainer is listening: {why}. "
+                  "A trainer starting up now applies it; one started later drops it as stale.")
         return 0
