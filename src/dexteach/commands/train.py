@@ -49,6 +49,9 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
         if path[-1] not in names:
             raise DexteachError(f"unknown config key {key!r}; valid keys here: {', '.join(sorted(names))}")
         setattr(obj, path[-1], tuple(value) if isinstance(value, list) else value)
+    from dexteach.rl.config import validate
+
+    validate(cfg)  # before the env is built: a bad num_envs or section fails here, in one line
 
 
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:

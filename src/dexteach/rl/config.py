@@ -16,9 +16,13 @@ thesis leaves open (n_e, n'_e, N, M, w_p) have documented defaults here:
 from __future__ import annotations
 
 import dataclasses
+import math
+import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from dexteach.errors import DexteachError
 
 Method = Literal["ppo", "warm-start", "ibc-rl"]
 
@@ -219,17 +223,143 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 
 
-def from_dict(cls: type, data: dict[str, Any]) -> Any:
-    """Rebuild a (nested) config dataclass from `to_dict` output; unknown keys are ignored."""
+def from_dict(cls: type, data: dict[str, Any], _top: bool = True) -> Any:
+    """Rebuild a (nested) config dataclass from `to_dict` output and `validate` it; unknown keys are ignored."""
+    if not isinstance(data, dict):
+        raise DexteachError(f"a {cls.__name__} must be a JSON object, got {data!r}")
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name not in data:
             continue
         value, hint = data[f.name], hints[f.name]
-        if dataclasses.is_dataclass(hint):
-            value = from_dict(hint, value)
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            value = from_dict(hint, value, _top=False)
         elif isinstance(value, list):
             value = tuple(value)
-        kwargs[f.name] = value
-    return cls(**kwargs)
+        kwargs[f.name] = value  # a section given as a scalar is kept: `validate` names it
+    cfg = cls(**kwargs)
+    if _top:
+        validate(cfg)
+    return cfg
+
+
+# ---- value checks: one table of bounds, one validator that walks the dataclasses by their type hints -------
+@dataclass(frozen=True)
+class Bound:
+    """Allowed range of a numeric field, or of each element of a tuple field; None = unbounded on that side."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    """True: ``lo`` itself is excluded (e.g. learning_rate > 0)."""
+
+    def ok(self, v: float) -> bool:
+        """Whether `v` lies in the range."""
+        above = self.lo is None or (v > self.lo if self.lo_open else v >= self.lo)
+        return above and (self.hi is None or v <= self.hi)
+
+    def __str__(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+        if self.lo is not None:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        return "" if self.hi is None else f"<= {self.hi:g}"
+
+
+POSITIVE, AT_LEAST_0, AT_LEAST_1, UNIT, OPEN_UNIT = Bound(0, lo_open=True), Bound(0), Bound(1), Bound(0, 1), \
+    Bound(0, 1, lo_open=True)
+
+#: Per-field bounds (fields not listed: any finite value of their type). Cross-field rules live in `validate`.
+BOUNDS: dict[type, dict[str, Bound]] = {
+    PolicyConfig: {"actor_hidden": AT_LEAST_1, "critic_hidden": AT_LEAST_1, "init_std": POSITIVE},
+    PPOConfig: {"gamma": OPEN_UNIT, "lam": OPEN_UNIT, "learning_rate": POSITIVE, "num_steps": AT_LEAST_1,
+                "num_minibatches": AT_LEAST_1, "num_epochs": AT_LEAST_1, "clip": POSITIVE, "value_coef": AT_LEAST_0,
+                "entropy_coef": AT_LEAST_0, "max_grad_norm": POSITIVE, "value_clip": POSITIVE,
+                "desired_kl": POSITIVE, "lr_factor": Bound(1), "lr_min": POSITIVE, "lr_max": POSITIVE},
+    BCConfig: {"epochs": AT_LEAST_0, "replay_epochs": AT_LEAST_0, "minibatch_size": AT_LEAST_1,
+               "learning_rate": POSITIVE},
+    CurriculumConfig: {"weight": UNIT},
+    StuckConfig: {"window": AT_LEAST_1},
+    LogConfig: {"save_interval": AT_LEAST_1, "poll_seconds": POSITIVE},
+    TrainConfig: {"seed": AT_LEAST_0, "iterations": AT_LEAST_1, "num_envs": AT_LEAST_1, "torch_threads": AT_LEAST_0,
+                  "rollout_threads": AT_LEAST_0, "episode_window": AT_LEAST_1},
+}
+
+
+def _bad(key: str, value: Any, allowed: str) -> DexteachError:
+    return DexteachError(f"bad config value {key}={value!r}: expected {allowed}")
+
+
+def _check(key: str, value: Any, hint: Any, bound: Bound | None) -> Any:
+    """`value` checked against `hint` and `bound` (lists become tuples, ints in float fields floats)."""
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, hint):
+            names = ", ".join(f.name for f in dataclasses.fields(hint))
+            raise _bad(key, value, f"a section, set as {key}.FIELD=VALUE (fields: {names})")
+        validate(value, prefix=f"{key}.")
+        return value
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) != 1:
+            return value
+        try:
+            return _check(key, value, inner[0], bound)
+        except DexteachError as exc:
+            raise DexteachError(f"{exc} (or null)") from None
+    if origin is Literal:
+        if isinstance(value, bool) or value not in args:
+            raise _bad(key, value, "one of " + ", ".join(repr(a) for a in args) + " (case-sensitive)")
+        return value
+    rng = f" {bound}" if bound else ""
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise _bad(key, value, "true or false")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int) or (bound and not bound.ok(value)):
+            raise _bad(key, value, f"an int{rng}")
+        return value
+    if hint is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or (bound and not bound.ok(value)):
+            raise _bad(key, value, f"a finite float{rng}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise _bad(key, value, "a string")
+        return value
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        kind = {int: "ints", float: "finite floats"}.get(args[0], "values")
+        if not isinstance(value, list | tuple):
+            raise _bad(key, value, f"a JSON list of {kind}{rng}, e.g. [256, 128]")
+        try:
+            return tuple(_check(key, v, args[0], bound) for v in value)
+        except DexteachError:
+            raise _bad(key, value, f"a JSON list of {kind}{rng}") from None
+    if origin is dict and not isinstance(value, dict):
+        raise _bad(key, value, "a JSON object")
+    return value
+
+
+def validate(cfg: Any, prefix: str = "") -> None:
+    """Check (and normalise) every field of a config dataclass against its type hint and `BOUNDS`, recursively.
+
+    Raises a one-line `DexteachError` naming the dotted key, the value and what is allowed.
+    """
+    hints = typing.get_type_hints(type(cfg))
+    bounds = BOUNDS.get(type(cfg), {})
+    for f in dataclasses.fields(cfg):
+        setattr(cfg, f.name, _check(prefix + f.name, getattr(cfg, f.name), hints[f.name], bounds.get(f.name)))
+    if isinstance(cfg, TrainConfig):
+        batch = cfg.num_envs * cfg.ppo.num_steps
+        if cfg.ppo.num_minibatches > batch:
+            raise _bad("ppo.num_minibatches", cfg.ppo.num_minibatches, f"an int in [1, {batch}] (the batch is "
+                       f"num_envs {cfg.num_envs} x ppo.num_steps {cfg.ppo.num_steps} samples)")
+        if cfg.ppo.lr_min > cfg.ppo.lr_max:
+            raise _bad("ppo.lr_min", cfg.ppo.lr_min, f"a float <= ppo.lr_max ({cfg.ppo.lr_max:g})")
+        if not cfg.curriculum.weight:
+            raise _bad("curriculum.weight", list(cfg.curriculum.weight), "at least one weight in [0, 1]")

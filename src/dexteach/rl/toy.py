@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from dexteach.errors import DexteachError
 from dexteach.rl.demos import ArrayDemos
 
 
@@ -37,6 +38,8 @@ class ToyVecEnv:
         max_episode_steps: int = 50,
         grab_radius: float = 0.15,
     ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise DexteachError(f"num_envs must be an int >= 1, got {num_envs!r}")
         self.num_envs, self.device = num_envs, torch.device(device)
         self.max_episode_steps, self.grab_radius = max_episode_steps, grab_radius
         self.gen = torch.Generator(device=self.device)

@@ -30,7 +30,7 @@ from dexteach.errors import DexteachError
 from dexteach.rl import runio
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import BehaviourCloning
-from dexteach.rl.config import TrainConfig, to_dict
+from dexteach.rl.config import TrainConfig, to_dict, validate
 from dexteach.rl.control import CommandInbox
 from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
 from dexteach.rl.ppo import PPO
@@ -50,6 +50,7 @@ class Trainer:
         run_dir: str | Path | None = None,
         plugins: list | None = None,
     ):
+        validate(cfg)  # one clear line per bad value, before anything is built
         torch.set_num_threads(max(1, cfg.torch_threads))
         runio.seed_everything(cfg.seed)
         self.cfg, self.env, self.device = cfg, env, torch.device(env.device)

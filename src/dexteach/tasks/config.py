@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -52,11 +53,21 @@ class TaskConfig:
     def validate(self) -> None:
         """Check value ranges the type system does not."""
         for name in ("obs_noise", "action_noise"):
-            lo, hi = getattr(self, name)
-            if not 0.0 <= lo <= hi:
-                raise DexteachError(f"{name} must be a range 0 <= lo <= hi, got {(lo, hi)}")
+            setattr(self, name, _noise_range(name, getattr(self, name)))
         if self.substeps < 1 or self.noise_period < 1 or self.timestep <= 0:
             raise DexteachError("substeps and noise_period must be >= 1 and timestep > 0")
+
+
+def _noise_range(name: str, value: Any) -> tuple[float, float]:
+    """A noise magnitude range (lo, hi) with 0 <= lo <= hi; a single number x means (0, x)."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        value = (0.0, value)
+    ok = isinstance(value, list | tuple) and len(value) == 2 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if not ok or not 0.0 <= value[0] <= value[1]:
+        raise DexteachError(f"{name} must be a range [lo, hi] with 0 <= lo <= hi (or one number x for [0, x]), "
+                            f"got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 def _literal_choices(cfg_type: type, name: str) -> tuple[Any, ...] | None:
