@@ -19,10 +19,12 @@ import mujoco
 import numpy as np
 import torch
 
+from dexteach.errors import DexteachError
 from dexteach.sim import constants as C
 from dexteach.sim import rig
 from dexteach.sim.backend import Backend, CBackend
 from dexteach.sim.math import euler_xyz, quat_conj, quat_mul
+from dexteach.sim.memory import check_num_envs
 from dexteach.tasks import rewards as R
 from dexteach.tasks.config import TaskConfig
 from dexteach.tasks.observations import ObsPlan, ObsSlice
@@ -85,6 +87,8 @@ class BimanualTask(ABC):
         spec.add_key(name="home", qpos=self._qpos_home.tolist())
         self.model = spec.compile()
         self._home_key = self.model.key("home").id
+        if backend == "c":  # refuse a batch that cannot fit in memory before allocating it
+            check_num_envs(self.model, self.num_envs, self.name)
         self.backend: Backend = self._make_backend(backend, device)
         self.device = self.backend.device
         self._resolve()
@@ -281,7 +285,12 @@ class BimanualTask(ABC):
 
     def _step(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor,
                                                      dict[str, Any]]:
-        a = torch.as_tensor(actions, dtype=torch.float32, device=self.device).clamp(-1.0, 1.0)
+        a = self._checked_actions(actions)
+        # a non-finite component would reach the physics (MuJoCo silently resets such an env) and the observed
+        # last actions: the env gets a zero action instead and is handled as unstable (zero reward, truncated,
+        # reset, counted in info["nan_resets"])
+        bad_action = ~torch.isfinite(a).all(dim=1)
+        a = torch.where(bad_action[:, None], torch.zeros_like(a), a).clamp(-1.0, 1.0)
         if self.global_step % self.cfg.noise_period == 0 or self.cfg.noise_kind == "white":
             self._redraw_noise(None)
         if self.cfg.action_noise[1] > 0:
@@ -294,7 +303,7 @@ class BimanualTask(ABC):
         self.last_actions.copy_(a)  # in place: the buffers stay normal tensors under inference_mode
         src = self._source()
         q = self._quantities(src)
-        bad = self._unstable(src, time_before)
+        bad = self._unstable(src, time_before) | bad_action
         # [warp] MuJoCo Warp pool overflow (contacts/constraint rows beyond its fixed pools: wrong physics) is
         # handled like an instability (zero reward, truncated, reset); the C backend has no `overflow`
         over = self.backend.overflow() if hasattr(self.backend, "overflow") else None
@@ -330,6 +339,21 @@ class BimanualTask(ABC):
             info["final_obs"] = obs
         self._obs = obs
         return obs.clone(), reward, terminated, truncated, info
+
+    def _checked_actions(self, actions: Any) -> torch.Tensor:
+        """The actions as a float32 tensor on the env's device, or one clear error for a wrong shape or dtype."""
+        want = (self.num_envs, C.ACTION_DIM)
+        t = actions if isinstance(actions, torch.Tensor) else None
+        if t is None:
+            try:
+                t = torch.as_tensor(np.asarray(actions))
+            except (TypeError, ValueError, RuntimeError) as exc:
+                raise DexteachError(f"actions must be a float tensor of shape (num_envs, {C.ACTION_DIM}) = {want},"
+                                    f" got {type(actions).__name__}: {exc}".splitlines()[0]) from None
+        if not t.is_floating_point() or tuple(t.shape) != want:
+            raise DexteachError(f"actions must be a float tensor of shape (num_envs, {C.ACTION_DIM}) = {want}, "
+                                f"got {t.dtype} {tuple(t.shape)}")
+        return t.to(device=self.device, dtype=torch.float32)
 
     def _finish_masked(self, obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,
                        truncated: torch.Tensor, info: dict[str, Any], done: torch.Tensor
