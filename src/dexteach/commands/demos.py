@@ -25,6 +25,12 @@ def _load(path: Path, task: str | None = None):
     return load_demos(path, expect_task=task)
 
 
+def _check_out_file(out: Path | str | None) -> None:
+    """One clear line when an output that must be a file is an existing directory (before any work is done)."""
+    if out is not None and Path(out).is_dir():
+        raise DexteachError(f"--out {out} is a directory; give a file path, e.g. {Path(out) / 'demos.hdf5'}")
+
+
 def _default_out(task: str, kind: str) -> Path:
     import time
 
@@ -119,6 +125,7 @@ class SynthCmd:
         from dexteach.tasks import make_vec
 
         check_choice("task", self.task, _task_names())
+        _check_out_file(self.out)
         if self.count < 1:
             raise DexteachError("--count must be >= 1")
         if self.action_noise < 0:
@@ -250,6 +257,7 @@ class FilterCmd:
         from dexteach.demos import save_demos
         from dexteach.demos.filters import FilterConfig
 
+        _check_out_file(self.out)
         ds = _load(self.path)
         f = ds.filtered(FilterConfig(self.a_threshold, self.epsilon, self.k, self.neighbourhood))
         path = save_demos(f, self.out or self.path)
@@ -291,6 +299,8 @@ class ExportCmd:
         from dexteach.demos import export
         from dexteach.demos.dataset import export_minari
 
+        if self.format == "robomimic":
+            _check_out_file(self.out)
         ds = _load(self.path)
         if self.format == "robomimic":
             print(f"wrote {export.export_robomimic(ds, self.out)}")
