@@ -34,6 +34,7 @@ from dexteach.rl.config import TrainConfig, to_dict, validate
 from dexteach.rl.control import CommandInbox
 from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
 from dexteach.rl.ppo import PPO
+from dexteach.rl.progress import Progress
 from dexteach.rl.schedule import default_plugins
 from dexteach.threads import num_threads
 
@@ -244,11 +245,7 @@ class Trainer:
 
     def iterate(self) -> dict[str, Any]:
         """One iteration (commands, rollout, update, plug-ins, logging, checkpoint); returns its metrics."""
-        if not self.started:
-            self._obs = self.env.reset()
-            self.started = True
-            for p in self.plugins:
-                p.on_start(self)
+        self._start()
         self.poll_commands()
         if self.paused:
             self.log_event("paused", "waiting for teach-cmd resume")
@@ -269,6 +266,14 @@ class Trainer:
             self.save()
         return metrics
 
+    def _start(self) -> None:
+        """First reset and the plug-ins' start (the first subtask's BC) of a run, once."""
+        if not self.started:
+            self._obs = self.env.reset()
+            self.started = True
+            for p in self.plugins:
+                p.on_start(self)
+
     def _flush_events(self) -> None:
         if self._writer is not None and self.events:
             self._writer.write({"iteration": self.iteration, "events": self.events})
@@ -282,22 +287,25 @@ class Trainer:
             runio.atomic_write_text(self.run_dir / "config.json", json.dumps(to_dict(self.cfg), indent=2))
             runio.atomic_write_text(self.run_dir / "git.txt", runio.git_commit() + "\n")
             self._writer = runio.MetricsWriter(self.run_dir, self.cfg.log.tensorboard)
-        bar = tqdm(total=total, initial=self.iteration, disable=not self.cfg.log.progress, desc="train")
         metrics: dict[str, Any] = {}
+        bar: Progress | None = None
         try:
+            if self.iteration < total:
+                self._start()  # BC before the clock starts: the first ETA measures PPO iterations only
+            bar = Progress(total, self.iteration, self.cfg.log.progress)
             while self.iteration < total:
                 metrics = self.iterate()
                 r = metrics["mean_episode_return"]
-                bar.set_postfix(
+                bar.update(
                     steps_s=f"{metrics['steps_per_s']:.0f}",
                     reward="-" if r is None else f"{r:.3g}",
                     subtask="-" if self.subtask is None else self.subtask,
                 )
-                bar.update(1)
             if self.run_dir is not None:
                 self.save()
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
             if self._writer is not None:
                 self._writer.close()
                 self._writer = None
