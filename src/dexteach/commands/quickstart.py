@@ -7,7 +7,10 @@ tour). Re-running it reuses the demos and resumes the run from its checkpoint.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +29,7 @@ class QuickstartCmd:
     demos: int = 6
     """Number of synthetic demonstrations (the thesis used six)."""
     iterations: int = 1000
-    """IBC-RL iterations (64 envs x 8 steps each); the default takes about 4 minutes on 2 CPU cores."""
+    """IBC-RL iterations (64 envs x 8 steps each); README.md states the measured time of the default."""
     num_envs: int = 64
     """Parallel envs."""
     seed: int = 0
@@ -46,10 +49,15 @@ class QuickstartCmd:
         video, curve = out / "eval.mp4", out / "learning_curve.png"
         t0 = time.perf_counter()
 
-        def stage(i: int, what: str, argv: list[str]) -> None:
+        def stage(i: int, what: str, argv: list[str]) -> dict:
+            """Run one CLI command, echoing its output; returns its last JSON line ({} if none)."""
             print(f"\n[{i}/4] {what}\n      $ dexteach {' '.join(argv)}", flush=True)
-            if main(argv) != 0:
+            tee = _Tee(sys.stdout)
+            with contextlib.redirect_stdout(tee):
+                status = main(argv)
+            if status != 0:
                 raise DexteachError(f"stage {i} ({what}) failed; see the message above")
+            return _last_json(tee.text.getvalue())
 
         if demos.is_file():
             print(f"[1/4] reusing demonstrations in {demos}")
@@ -64,12 +72,11 @@ class QuickstartCmd:
             train = ["train", "--resume", str(run_dir), "--iterations", str(self.iterations)]
         if not self.progress:
             train.append("--no-progress")
-        stage(2, "IBC-RL training (small preset)", train)
-        stage(3, "evaluation of the trained policy's mean action",
-              ["eval", str(run_dir), "--episodes", str(self.eval_episodes)])
-        stage(3, "evaluation sampling actions as in training, with a video",
-              ["eval", str(run_dir), "--episodes", str(self.eval_episodes), "--no-deterministic", "--video",
-               str(video)])
+        trained = stage(2, "IBC-RL training (small preset)", train)
+        mean = stage(3, "evaluation of the trained policy's mean action, with a video",
+                     ["eval", str(run_dir), "--episodes", str(self.eval_episodes), "--video", str(video)])
+        sampled = stage(3, "evaluation sampling actions as in training",
+                        ["eval", str(run_dir), "--episodes", str(self.eval_episodes), "--no-deterministic"])
         stage(4, "learning curve", ["plot", str(run_dir), "--out", str(curve)])
         events = []
         for line in (run_dir / "metrics.jsonl").read_text().splitlines():
@@ -78,4 +85,40 @@ class QuickstartCmd:
         print(f"  demonstrations  {demos}\n  run dir         {run_dir}  (metrics.jsonl, TensorBoard tb/, "
               f"checkpoint.pt)\n  video           {video}\n  learning curve  {curve}")
         print(f"  schedule events: {len(events)} (" + ", ".join(sorted({e['event'] for e in events})) + ")")
+        n = self.eval_episodes
+        print("success rates (share of episodes whose last step met the task's success criterion):")
+        print(f"  training          {_rate(trained)}  the last training episodes (up to episode_window), actions "
+              "sampled from the policy while it was still learning")
+        print(f"  mean policy       {_rate(mean)}  {n} new evaluation episodes acting with the policy's mean action "
+              f"(the video {video.name} shows this policy)")
+        print(f"  sampled policy    {_rate(sampled)}  {n} new evaluation episodes sampling actions as in training")
         return 0
+
+
+class _Tee(io.TextIOBase):
+    """Writes go to `out` and are kept in `text`, so a stage's JSON result can be read after it ran."""
+
+    def __init__(self, out: io.TextIOBase) -> None:
+        self.out, self.text = out, io.StringIO()
+
+    def write(self, s: str) -> int:
+        self.out.write(s)
+        return self.text.write(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+def _last_json(text: str) -> dict:
+    for line in reversed(text.splitlines()):
+        if line.startswith("{"):
+            try:
+                return json.loads(line)
+            except json.JSONDecodeError:
+                return {}
+    return {}
+
+
+def _rate(result: dict) -> str:
+    rate = result.get("success_rate")
+    return "   -" if rate is None else f"{rate:.2f}"
