@@ -70,16 +70,23 @@ class ToyVecEnv:
 
     def step(self, actions: torch.Tensor):
         """Apply (N, 2) actions; returns obs, reward, terminated, truncated, info (auto-reset done envs)."""
-        delta = 0.1 * actions.clamp(-1.0, 1.0)
+        actions = torch.as_tensor(actions, device=self.device)
+        want = (self.num_envs, self.action_dim)
+        if not actions.is_floating_point() or tuple(actions.shape) != want:
+            raise DexteachError(f"actions must be a float tensor of shape (num_envs, 2) = {want}, "
+                                f"got {actions.dtype} {tuple(actions.shape)}")
+        bad = ~torch.isfinite(actions).all(dim=-1)  # as the simulator tasks: zero action, reset, nan_resets
+        delta = 0.1 * torch.where(bad[:, None], torch.zeros_like(actions), actions).clamp(-1.0, 1.0)
         self.hand = self.hand + delta
         self.held = self.held | ((self.hand - self.obj).norm(dim=-1) < self.grab_radius)
         self.obj = torch.where(self.held[:, None], self.obj + delta, self.obj)
         d_po, d_og = (self.hand - self.obj).norm(dim=-1), (self.obj - self.goal).norm(dim=-1)
         reach, push = 0.5 * torch.exp(-3.0 * d_po), 0.5 * torch.exp(-3.0 * d_og)
-        reward = reach + push
+        reward = torch.where(bad, torch.zeros_like(reach), reach + push)
         self.t = self.t + 1
         terminated = (self.hand.abs() > 1.5).any(dim=-1)
-        truncated = (self.t >= self.max_episode_steps) & ~terminated
+        terminated = terminated & ~bad
+        truncated = ((self.t >= self.max_episode_steps) & ~terminated) | bad
         success, subtask_done = d_og < 0.1, self.held.clone()
         final_obs = self._obs()
         done = terminated | truncated
@@ -89,7 +96,7 @@ class ToyVecEnv:
             "success": success,
             "subtask_done": subtask_done,
             "reward_terms": {"reach": reach, "push": push},
-            "nan_resets": torch.zeros_like(done),
+            "nan_resets": bad,
         }
         return self._obs(), reward, terminated, truncated, info
 
