@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from datetime import timedelta
 from typing import Any, TextIO
 
@@ -19,12 +20,12 @@ class Progress:
     """Progress of iterations ``initial..total``; the clock starts here, so create it after any start-up BC."""
 
     def __init__(self, total: int, initial: int, enabled: bool, every_s: float = 30.0,
-                 stream: TextIO | None = None) -> None:
-        self.stream = sys.stderr if stream is None else stream
+                 stream: TextIO | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        self.stream, self.clock = (sys.stderr if stream is None else stream), clock
         self.total, self.initial, self.done, self.every_s = total, initial, initial, every_s
         self.enabled = enabled
         self.tty = enabled and bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = self.last = time.monotonic()
+        self.t0 = self.last = clock()
         self.fields: dict[str, Any] = {}
         self.bar = tqdm(total=total, initial=initial, desc="train", file=self.stream) if self.tty else None
 
@@ -35,11 +36,11 @@ class Progress:
         if self.bar is not None:
             self.bar.set_postfix(**fields)
             self.bar.update(1)
-        elif self.enabled and time.monotonic() - self.last >= self.every_s:
-            self._line()
+        elif self.enabled and (now := self.clock()) - self.last >= self.every_s:
+            self._line(now)
 
-    def _line(self) -> None:
-        self.last = now = time.monotonic()
+    def _line(self, now: float) -> None:
+        self.last = now
         elapsed = now - self.t0
         ran = self.done - self.initial
         eta = "-" if ran <= 0 else str(timedelta(seconds=round(elapsed / ran * (self.total - self.done))))
@@ -53,4 +54,4 @@ class Progress:
         if self.bar is not None:
             self.bar.close()
         elif self.enabled and self.done > self.initial:
-            self._line()
+            self._line(self.clock())
