@@ -20,7 +20,33 @@ def test_quickstart_tiny(tmp_path, capsys):
     events = {e["event"] for r in rows for e in r.get("events", [])}
     assert {"subtask_start", "bc"} <= events
     assert "quickstart done" in text and str(out.resolve()) in text
+    # the video is recorded by the mean-policy evaluation, whose success rate is printed and explained
+    evals = [line for line in text.splitlines() if line.strip().startswith("$ dexteach eval")]
+    assert len(evals) == 2 and "--video" in evals[0] and "--no-deterministic" not in evals[0]
+    assert "--no-deterministic" in evals[1] and "--video" not in evals[1]
+    rates = {line.split()[0]: line for line in text.splitlines()[-3:]}
+    assert set(rates) == {"training", "mean", "sampled"}
+    assert "eval.mp4 shows this policy" in rates["mean"] and "sampling actions as in training" in rates["sampled"]
+    mean_json = json.loads([line for line in text.splitlines() if '"policy": "mean"' in line][0])
+    assert f"{mean_json['success_rate']:.2f}" in rates["mean"]
     # a second call reuses the demos and resumes the finished run instead of starting over
     assert main(["quickstart", "--out", str(out), "--demos", "2", "--iterations", "20", "--num-envs", "4",
                  "--eval-episodes", "2", "--no-progress"]) == 0
     assert "reusing demonstrations" in capsys.readouterr().out
+
+
+def test_readme_first_command_is_right_for_a_cpu_only_machine():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    first = readme.split("```bash\n", 1)[1].split("\n```", 1)[0]
+    assert "--extra-index-url https://download.pytorch.org/whl/cpu" in first and first.endswith("dexteach quickstart")
+    assert readme.count("quickstart time:") == 1  # the one place the time is stated
+
+
+def test_quickstart_help_states_no_time(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit):
+        main(["quickstart", "--help"])
+    assert "minutes" not in capsys.readouterr().out
