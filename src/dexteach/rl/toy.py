@@ -5,7 +5,8 @@ a random place; once the hand is within `grab_radius` of it the object moves wit
 The goal g is another random place. Reward per step (eq 11 shape, two subtask terms): ``0.5 * exp(-3 |p - o|)
 + 0.5 * exp(-3 |o - g|)``, in [0, 1] = ``reward_range``. Subtask 0 ("reach") is done when the hand holds the
 object; success when the object is within 0.1 of the goal. The episode terminates when the hand leaves the box
-[-1.5, 1.5]^2 and is truncated after `max_episode_steps`.
+[-1.5, 1.5]^2 and is truncated after `max_episode_steps`. As in the simulator tasks, an env whose action has a
+NaN / inf component gets a zero action, zero reward, is truncated, reset and counted in ``info["nan_resets"]``.
 
 Observation (10): p, o, g, o - p, g - o. It is small enough that PPO with small nets solves it in seconds,
 which makes it the learning test bed of `dexteach.rl` and the env of ``dexteach train --task toy``.
