@@ -57,8 +57,9 @@ def generated_cases() -> list[str]:
             base = args[0] if typing.get_origin(hint) in (typing.Union, types.UnionType) else hint
             origin = typing.get_origin(base)
             if origin is typing.Literal:
-                choices = typing.get_args(base)
-                cases.extend([f"{key}={choices[0].upper()}", f"{key}=banana", f"{key}=1"])
+                choices = [c for c in typing.get_args(base) if isinstance(c, str)]
+                cases.extend([f"{key}={c.upper()}" for c in choices[:1] if c.upper() != c])
+                cases.extend([f"{key}=banana", f"{key}=[1]"])
             elif base is bool:
                 cases.extend([f"{key}=yes", f"{key}=1"])
             elif base is int:
@@ -69,7 +70,7 @@ def generated_cases() -> list[str]:
                 cases.extend([f"{key}={json.dumps(v)}" for v in _outside(bound)])
             elif origin is tuple:
                 elem = typing.get_args(base)[0]
-                cases.extend([f"{key}=abc", f"{key}=3", f'{key}=["a"]'])
+                cases.extend([f"{key}=abc", f"{key}=3"] + ([f'{key}=["a"]'] if elem is not str else []))
                 cases.extend([f"{key}=[{json.dumps(v)}]" for v in _outside(bound)])
                 if elem is int:
                     cases.append(f"{key}=[2.5]")
