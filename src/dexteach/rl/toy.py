@@ -5,7 +5,8 @@ a random place; once the hand is within `grab_radius` of it the object moves wit
 The goal g is another random place. Reward per step (eq 11 shape, two subtask terms): ``0.5 * exp(-3 |p - o|)
 + 0.5 * exp(-3 |o - g|)``, in [0, 1] = ``reward_range``. Subtask 0 ("reach") is done when the hand holds the
 object; success when the object is within 0.1 of the goal. The episode terminates when the hand leaves the box
-[-1.5, 1.5]^2 and is truncated after `max_episode_steps`.
+[-1.5, 1.5]^2 and is truncated after `max_episode_steps`. As in the simulator tasks, an env whose action has a
+NaN / inf component gets a zero action, zero reward, is truncated, reset and counted in ``info["nan_resets"]``.
 
 Observation (10): p, o, g, o - p, g - o. It is small enough that PPO with small nets solves it in seconds,
 which makes it the learning test bed of `dexteach.rl` and the env of ``dexteach train --task toy``.
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from dexteach.errors import DexteachError
 from dexteach.rl.demos import ArrayDemos
 
 
@@ -37,6 +39,8 @@ class ToyVecEnv:
         max_episode_steps: int = 50,
         grab_radius: float = 0.15,
     ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise DexteachError(f"num_envs must be an int >= 1, got {num_envs!r}")
         self.num_envs, self.device = num_envs, torch.device(device)
         self.max_episode_steps, self.grab_radius = max_episode_steps, grab_radius
         self.gen = torch.Generator(device=self.device)
@@ -67,16 +71,23 @@ class ToyVecEnv:
 
     def step(self, actions: torch.Tensor):
         """Apply (N, 2) actions; returns obs, reward, terminated, truncated, info (auto-reset done envs)."""
-        delta = 0.1 * actions.clamp(-1.0, 1.0)
+        actions = torch.as_tensor(actions, device=self.device)
+        want = (self.num_envs, self.action_dim)
+        if not actions.is_floating_point() or tuple(actions.shape) != want:
+            raise DexteachError(f"actions must be a float tensor of shape (num_envs, 2) = {want}, "
+                                f"got {actions.dtype} {tuple(actions.shape)}")
+        bad = ~torch.isfinite(actions).all(dim=-1)  # as the simulator tasks: zero action, reset, nan_resets
+        delta = 0.1 * torch.where(bad[:, None], torch.zeros_like(actions), actions).clamp(-1.0, 1.0)
         self.hand = self.hand + delta
         self.held = self.held | ((self.hand - self.obj).norm(dim=-1) < self.grab_radius)
         self.obj = torch.where(self.held[:, None], self.obj + delta, self.obj)
         d_po, d_og = (self.hand - self.obj).norm(dim=-1), (self.obj - self.goal).norm(dim=-1)
         reach, push = 0.5 * torch.exp(-3.0 * d_po), 0.5 * torch.exp(-3.0 * d_og)
-        reward = reach + push
+        reward = torch.where(bad, torch.zeros_like(reach), reach + push)
         self.t = self.t + 1
         terminated = (self.hand.abs() > 1.5).any(dim=-1)
-        truncated = (self.t >= self.max_episode_steps) & ~terminated
+        terminated = terminated & ~bad
+        truncated = ((self.t >= self.max_episode_steps) & ~terminated) | bad
         success, subtask_done = d_og < 0.1, self.held.clone()
         final_obs = self._obs()
         done = terminated | truncated
@@ -86,7 +97,7 @@ class ToyVecEnv:
             "success": success,
             "subtask_done": subtask_done,
             "reward_terms": {"reach": reach, "push": push},
-            "nan_resets": torch.zeros_like(done),
+            "nan_resets": bad,
         }
         return self._obs(), reward, terminated, truncated, info
 

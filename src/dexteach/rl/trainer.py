@@ -31,10 +31,11 @@ from dexteach.errors import DexteachError
 from dexteach.rl import runio, states
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import BehaviourCloning
-from dexteach.rl.config import TrainConfig, to_dict
+from dexteach.rl.config import TrainConfig, to_dict, validate
 from dexteach.rl.control import CommandInbox, load_teacher_demos
 from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
 from dexteach.rl.ppo import PPO
+from dexteach.rl.progress import Progress
 from dexteach.rl.schedule import default_plugins
 from dexteach.threads import num_threads
 
@@ -55,6 +56,7 @@ class Trainer:
         plugins: list | None = None,
         prepare_demos: Callable[[DemoData, str], DemoData] | None = None,
     ):
+        validate(cfg)  # one clear line per bad value, before anything is built
         torch.set_num_threads(max(1, cfg.torch_threads))
         runio.seed_everything(cfg.seed)
         self.cfg, self.env, self.device = cfg, env, torch.device(env.device)
@@ -290,11 +292,7 @@ class Trainer:
 
     def iterate(self) -> dict[str, Any]:
         """One iteration (commands, rollout, update, plug-ins, logging, checkpoint); returns its metrics."""
-        if not self.started:
-            self._obs = self.env.reset()
-            self.started = True
-            for p in self.plugins:
-                p.on_start(self)
+        self._start()
         self.poll_commands()
         if self.paused:
             self.log_event("paused", "waiting for teach-cmd resume")
@@ -314,6 +312,14 @@ class Trainer:
         if self.run_dir is not None and self.iteration % self.cfg.log.save_interval == 0:
             self.save()
         return metrics
+
+    def _start(self) -> None:
+        """First reset and the plug-ins' start (the first subtask's BC) of a run, once."""
+        if not self.started:
+            self._obs = self.env.reset()
+            self.started = True
+            for p in self.plugins:
+                p.on_start(self)
 
     def _flush_events(self) -> None:
         if self._writer is not None and self.events:
@@ -335,23 +341,26 @@ class Trainer:
                 runio.truncate_metrics(self.run_dir / runio.METRICS, offset, it)
             purge = None if self._resumed_at is None else self._resumed_at[1] + 1
             self._writer = runio.MetricsWriter(self.run_dir, self.cfg.log.tensorboard, purge_step=purge)
-        bar = tqdm(total=total, initial=self.iteration, disable=not self.cfg.log.progress, desc="train")
         metrics: dict[str, Any] = {}
+        bar: Progress | None = None
         try:
             self._mark_live("starting")
+            if self.iteration < total:
+                self._start()  # BC before the clock starts: the first ETA measures PPO iterations only
+            bar = Progress(total, self.iteration, self.cfg.log.progress)
             while self.iteration < total:
                 metrics = self.iterate()
                 r = metrics["mean_episode_return"]
-                bar.set_postfix(
+                bar.update(
                     steps_s=f"{metrics['steps_per_s']:.0f}",
                     reward="-" if r is None else f"{r:.3g}",
                     subtask="-" if self.subtask is None else self.subtask,
                 )
-                bar.update(1)
             if self.run_dir is not None:
                 self.save()
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
             self.inbox.close(self.iteration)  # RUN_DIR/trainer.json: stopped (teach-cmd then says no trainer listens)
             if self._writer is not None:
                 self._writer.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -76,11 +77,7 @@ class TaskConfig:
         """Check value ranges the type system does not."""
         gaussian = self.noise_kind == "gaussian"
         for name in ("obs_noise", "action_noise", "obs_noise_correlated", "action_noise_correlated"):
-            lo, hi = getattr(self, name)
-            if gaussian and not hi >= 0.0:
-                raise DexteachError(f"{name} must be (mean, sigma) with sigma >= 0, got {(lo, hi)}")
-            if not gaussian and not 0.0 <= lo <= hi:
-                raise DexteachError(f"{name} must be a range 0 <= lo <= hi, got {(lo, hi)}")
+            setattr(self, name, _noise_pair(name, getattr(self, name), gaussian))
         if self.substeps < 1 or self.noise_period < 1 or self.timestep <= 0 or self.noise_schedule_steps < 1:
             raise DexteachError("substeps, noise_period and noise_schedule_steps must be >= 1 and timestep > 0")
 
@@ -98,6 +95,24 @@ class TaskConfig:
         if self.hand_euler != "layout":
             return self.hand_euler
         return "start" if self.obs_layout == "default" else "world"
+
+
+def _noise_pair(name: str, value: Any, gaussian: bool) -> tuple[float, float]:
+    """A noise pair: (mean, sigma) with sigma >= 0 for Gaussian noise, else a magnitude range 0 <= lo <= hi.
+
+    A single number x means (0, x) in both readings.
+    """
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        value = (0.0, value)
+    ok = isinstance(value, list | tuple) and len(value) == 2 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if gaussian and not (ok and value[1] >= 0.0):
+        raise DexteachError(f"{name} must be (mean, sigma) with sigma >= 0 (or one number x for (0, x)), "
+                            f"got {value!r}")
+    if not gaussian and not (ok and 0.0 <= value[0] <= value[1]):
+        raise DexteachError(f"{name} must be a range [lo, hi] with 0 <= lo <= hi (or one number x for [0, x]), "
+                            f"got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 def _literal_choices(cfg_type: type, name: str) -> tuple[Any, ...] | None:
