@@ -45,7 +45,7 @@ def _usage() -> str:
             doc = (getattr(importlib.import_module(mod), name).__doc__ or "").strip().splitlines()[0]
         except Exception:  # a command whose optional dependencies are missing still gets listed
             doc = ""
-        lines.append(f"  {words:<16} {doc}")
+        lines.append(f"  {words:<18} {doc}")
     lines += ["", "`dexteach COMMAND --help` shows a command's options."]
     return "\n".join(lines)
 

@@ -93,7 +93,10 @@ def test_stored_task_config_is_used(tmp_path):
     cfg, note = recorded_task_config(load_demos(path), path)
     assert note == "" and cfg["reward"] == "bidexhands"
     assert scoring_differs(cfg, run_task_config("open_scissors", {})) == ["reward"]
-    assert scoring_differs(cfg, run_task_config("open_scissors", {"reward": "bidexhands", "preset": "thesis"})) == []
+    # noise is not scoring; the thesis preset's Table I layout is (its observations have other entries)
+    assert scoring_differs(cfg, run_task_config("open_scissors", {"reward": "bidexhands", "noise_kind": "white"})) == []
+    assert scoring_differs(cfg, run_task_config("open_scissors", {"reward": "bidexhands", "preset": "thesis"})) == [
+        "obs_layout"]
 
 
 def test_other_physics_is_refused(tmp_path):

@@ -124,4 +124,6 @@ def test_states_file_round_trip_with_noise(tmp_path):
     plain = make_vec("swing_cup", 1, nthread=1)
     quiet = load_start_states(path, StateCodec(plain), "swing_cup").states[0].state
     assert np.array_equal(quiet, starts.states[0].state[:quiet.size])
-    assert config_differences(starts.task_config, task_config_dict(plain)) == ["action_noise", "obs_noise"]
+    expected = sorted(k for k, v in task_config_dict(env).items() if task_config_dict(plain)[k] != v)
+    assert {"action_noise", "obs_noise"} <= set(expected)  # the thesis preset's noise (and Table I layout)
+    assert config_differences(starts.task_config, task_config_dict(plain)) == expected

@@ -203,7 +203,6 @@ def test_failing_trial_is_retried_by_ray_then_reported_failed(killed):
     assert row.split()[1] == "failed"
 
 
-@pytest.mark.xfail(strict=False, reason="needs helper 'resume': metrics.jsonl truncated to the checkpoint on resume")
 def test_resumed_metrics_have_each_iteration_once(killed):
     run = killed[0]
     assert iterations(run) == list(range(1, 61))

@@ -300,8 +300,8 @@ def test_simulator_add_demos_path(cfg_factory, tmp_path, sim_demos):
     from dexteach.rl import load_demo_source
 
     run, folder = tmp_path / "run", tmp_path / "run" / "commands"
-    demos = load_demo_source(sim_demos / "open_scissors.h5")
     cfg = cfg_factory("ibc-rl", num_envs=2)
+    demos = load_demo_source(sim_demos / "open_scissors.h5").filtered(cfg.filter)  # as `train` prepares them
     cfg.task, cfg.bc.epochs, cfg.bc.replay_epochs, cfg.ppo.num_steps = "open_scissors", 1, 1, 8
     tr = Trainer(cfg, make_vec("open_scissors", 2, seed=0), demos=demos, run_dir=run)
     for i, name in enumerate(["close_door.h5", "toy_dims.npz", "open_scissors.h5"]):

@@ -210,10 +210,14 @@ def test_train_filter_none_is_recorded(tmp_path, cup_demo):
 def test_teach_cmd_add_demos_takes_a_selector(tmp_path, capsys):
     from dexteach.cli import main
 
-    save_npz(tmp_path / "d.npz", toy_demos(2, max_episode_steps=5))
-    (tmp_path / "run").mkdir()
-    assert main(["teach-cmd", str(tmp_path / "run"), "add-demos", f"{tmp_path / 'd.npz'}:1"]) == 0
-    sent = json.loads(next((tmp_path / "run" / "commands").glob("*.json")).read_text())
+    save_npz(tmp_path / "d.npz", toy_demos(2, max_episode_steps=50))
+    run = tmp_path / "run"  # a real (finished) toy run dir to send to
+    assert main(["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--iterations", "1",
+                 "--num-envs", "4", "--out", str(run), "--no-progress", "--no-tensorboard"]) == 0
+    capsys.readouterr()
+    assert main(["teach-cmd", str(run), "add-demos", f"{tmp_path / 'd.npz'}:1"]) == 0
+    assert "(1 episode(s))" in capsys.readouterr().out  # the selector kept one of the two episodes
+    sent = json.loads(next((run / "commands").glob("*.json")).read_text())
     assert sent["arg"].endswith("d.npz:1")
-    assert main(["teach-cmd", str(tmp_path / "run"), "add-demos", f"{tmp_path / 'nope.npz'}:1"]) == 2
-    assert "add-demos needs an existing demo file" in capsys.readouterr().err
+    assert main(["teach-cmd", str(run), "add-demos", f"{tmp_path / 'nope.npz'}:1"]) == 2
+    assert "demo file not found" in capsys.readouterr().err

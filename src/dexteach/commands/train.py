@@ -108,38 +108,6 @@ def _read_json(path: Path) -> Any:
         raise DexteachError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
 
 
-def _check_types(cls: type, data: Any, where: str) -> None:
-    """Each known field of config dataclass `cls` in `data` has its declared type (one line naming it)."""
-    import dataclasses
-    import typing
-
-    if not isinstance(data, dict):
-        raise DexteachError(f"{where}: expected a JSON object, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            continue
-        value, hint, key = data[f.name], hints[f.name], f"{where}: {f.name}"
-        if dataclasses.is_dataclass(hint):
-            _check_types(hint, value, key)
-            continue
-        origin, args = typing.get_origin(hint), typing.get_args(hint)
-        ok = {
-            int: lambda v: isinstance(v, int) and not isinstance(v, bool),
-            float: lambda v: isinstance(v, int | float) and not isinstance(v, bool),
-            str: lambda v: isinstance(v, str),
-            bool: lambda v: isinstance(v, bool),
-        }.get(hint)
-        if origin is typing.Literal:
-            ok = lambda v, args=args: v in args  # noqa: E731
-        elif origin is tuple:
-            ok = lambda v: isinstance(v, list)  # noqa: E731
-        elif origin is dict:
-            ok = lambda v: isinstance(v, dict)  # noqa: E731
-        if ok is not None and not ok(value):
-            raise DexteachError(f"{key} = {json.dumps(value)[:60]} has the wrong type (expected {hint})")
-
-
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
     """The run's TrainConfig and run.json, each checked: one line naming the file for anything wrong."""
     from dexteach.rl.config import TrainConfig, from_dict
@@ -148,9 +116,10 @@ def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
     if not cfg_path.is_file() or not run_path.is_file():
         raise DexteachError(f"{run_dir} is not a run dir (config.json / run.json missing)")
     data = _read_json(cfg_path)
-    _check_types(TrainConfig, data, str(cfg_path))
-    try:
+    try:  # from_dict validates every value against its field's type and bounds (rl.config.validate)
         cfg = from_dict(TrainConfig, data)
+    except DexteachError as exc:
+        raise DexteachError(f"{cfg_path}: {exc}") from None
     except (TypeError, ValueError, KeyError) as exc:
         raise DexteachError(f"{cfg_path}: {exc}") from None
     run = _read_json(run_path)
@@ -260,6 +229,11 @@ class TrainCmd:
                               "backend": self.backend or "c", **_parse_config(self.env)}
         cfg.log.progress, cfg.log.tensorboard = self.progress, self.tensorboard
         apply_overrides(cfg, self.cfg)
+        from dexteach.demos.selector import parse_demo_spec
+
+        for flag, spec in (("--demos", self.demos), ("--replay-demos", self.replay_demos)):
+            if spec is not None and not parse_demo_spec(spec)[0].is_file():  # also for ppo, which ignores them
+                raise DexteachError(f"{flag} {spec}: no such demo file")
         run = {
             "task": self.task,
             "demos": None if self.demos is None else str(self.demos.resolve()),
