@@ -9,6 +9,11 @@ from typing import Any
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
+# OpenMP reads its wait policy when torch first loads: make waits passive now (see dexteach.threads)
+from dexteach.threads import configure_waits  # noqa: E402
+
+configure_waits()
+
 __version__ = "0.1.0"
 
 

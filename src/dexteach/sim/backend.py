@@ -14,13 +14,14 @@ forces) describe the last substep, as after ``mj_step``.
 
 from __future__ import annotations
 
-import os
 from typing import Protocol
 
 import mujoco
 import mujoco.batch
 import numpy as np
 import torch
+
+from dexteach.threads import available_cores
 
 #: MjData fields that make up a simulation's state (written by resets and ``set_state``).
 STATE_FIELDS: tuple[str, ...] = (
@@ -74,10 +75,7 @@ class Backend(Protocol):
 
 def default_threads() -> int:
     """Threads for the physics pool: the CPUs this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+    return available_cores()
 
 
 class CBackend:
