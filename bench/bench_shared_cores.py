@@ -10,7 +10,7 @@ Policies (environment variables and ``--cfg`` overrides given to each training):
 
 - ``current``: dexteach's defaults as shipped (whatever this checkout does);
 - ``spin-2``: the old behaviour: torch on 2 threads, libgomp's default spinning (GOMP_SPINCOUNT=300000);
-- others can be added in POLICIES.
+- ``passive-1`` / ``spin-1``: one torch thread, with and without passive waits.
 
     python bench/bench_shared_cores.py --rounds 3 --iterations 30
 """
@@ -31,6 +31,8 @@ from pathlib import Path
 POLICIES: dict[str, tuple[dict[str, str], list[str]]] = {
     "current": ({}, []),
     "spin-2": ({"GOMP_SPINCOUNT": "300000", "DEXTEACH_THREADS": "off"}, ["torch_threads=2"]),
+    "passive-1": ({}, ["torch_threads=1"]),
+    "spin-1": ({"GOMP_SPINCOUNT": "300000", "DEXTEACH_THREADS": "off"}, ["torch_threads=1"]),
 }
 CONDITIONS = ("alone", "busy", "pair")
 

@@ -151,3 +151,17 @@ def _send_when_live(run_dir, cmd, arg=None):
             time.sleep(0.005)
 
     threading.Thread(target=send, daemon=True).start()
+
+
+def test_added_demos_relog_the_thresholds(cfg_factory, tmp_path):
+    """r_thre^i depends on the demos (eq 14): after add-demos the new values are logged, so a reader stays right."""
+    save_npz(tmp_path / "more.npz", toy_demos(3, max_episode_steps=50))
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), demos=toy_demos(1, max_episode_steps=50))
+    first = [e for e in tr.iterate()["events"] if e["event"] == "thresholds"]
+    tr.send("add-demos", str(tmp_path / "more.npz"))
+    events = tr.iterate()["events"]
+    again = [e for e in events if e["event"] == "thresholds"]
+    assert len(first) == 1 and len(again) == 1 and "added demos" in again[0]["reason"]
+    expected = tr.plugins[0].thresholds(tr)
+    assert again[0]["thresholds"] == expected and tr.demos.num_episodes == 4
+    assert [e["event"] for e in tr.iterate()["events"]].count("thresholds") == 0  # once per change

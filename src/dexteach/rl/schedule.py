@@ -128,15 +128,19 @@ class SubtaskCurriculum(_Base):
     def __init__(self, cfg: CurriculumConfig, num_subtasks: int):
         self.cfg, self.num_subtasks = cfg, num_subtasks
         self._cache: tuple[int, list[dict[str, Any]]] | None = None
+        self._logged_version: int | None = None  # demos_version of the last `thresholds` event
 
     def on_start(self, trainer: Trainer) -> None:
         """Start subtask 0 (which runs BC on D^0) and log the thresholds."""
+        self._log_thresholds(trainer, "r_thre per subtask (last runs to the budget)")
+        trainer.set_subtask(0, reason="start of learning")
+
+    def _log_thresholds(self, trainer: Trainer, reason: str) -> None:
         parts = self.threshold_parts(trainer)
-        trainer.log_event("thresholds", "r_thre per subtask (last runs to the budget)",
-                          thresholds=[p["used"] for p in parts],
+        self._logged_version = trainer.demos_version
+        trainer.log_event("thresholds", reason, thresholds=[p["used"] for p in parts],
                           printed=[p["printed"] for p in parts], human_returns=[p["r_h"] for p in parts],
                           formula=[p["formula"] for p in parts])
-        trainer.set_subtask(0, reason="start of learning")
 
     def on_subtask(self, trainer: Trainer, subtask: int) -> None:
         """BC on D^i for n_e epochs (waits for demos when configured)."""
@@ -144,6 +148,8 @@ class SubtaskCurriculum(_Base):
 
     def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
         """Switch to the next subtask when r_bar crosses this subtask's threshold."""
+        if self._logged_version is not None and self._logged_version != trainer.demos_version:
+            self._log_thresholds(trainer, "r_thre recomputed: a teacher added demos")
         i, r_bar = trainer.subtask, metrics.get("r_bar")
         if i is None or r_bar is None or i >= self.num_subtasks - 1:
             return
