@@ -9,8 +9,9 @@ the same policy's "alone" figure of the same round, and the table shows their me
 Policies (environment variables and ``--cfg`` overrides given to each training):
 
 - ``current``: dexteach's defaults as shipped (whatever this checkout does);
-- ``spin-2``: the old behaviour: torch on 2 threads, libgomp's default spinning (GOMP_SPINCOUNT=300000);
-- ``passive-1`` / ``spin-1``: one torch thread, with and without passive waits.
+- ``before``: the defaults before the shared-cores work: 2 torch threads, libgomp's own spinning waits
+  (``DEXTEACH_THREADS=off`` leaves the OpenMP environment as the user has it);
+- ``passive-2`` / ``spin-1``: the two changes one at a time.
 
     python bench/bench_shared_cores.py --rounds 3 --iterations 30
 """
@@ -30,9 +31,9 @@ from pathlib import Path
 
 POLICIES: dict[str, tuple[dict[str, str], list[str]]] = {
     "current": ({}, []),
-    "spin-2": ({"GOMP_SPINCOUNT": "300000", "DEXTEACH_THREADS": "off"}, ["torch_threads=2"]),
-    "passive-1": ({}, ["torch_threads=1"]),
-    "spin-1": ({"GOMP_SPINCOUNT": "300000", "DEXTEACH_THREADS": "off"}, ["torch_threads=1"]),
+    "before": ({"DEXTEACH_THREADS": "off"}, ["torch_threads=2"]),
+    "passive-2": ({}, ["torch_threads=2"]),
+    "spin-1": ({"DEXTEACH_THREADS": "off"}, ["torch_threads=1"]),
 }
 CONDITIONS = ("alone", "busy", "pair")
 

@@ -186,8 +186,9 @@ class TrainConfig:
     """Parallel envs."""
     device: str = "cpu"
     """Torch device of the env and the learner."""
-    torch_threads: int = 2
-    """Intra-op torch threads (never more than free cores)."""
+    torch_threads: int = 0
+    """Intra-op torch threads; 0 = auto: 1 for actors under 1 M parameters (the small preset: as fast alone and
+    robust when cores are shared, see BENCHMARKS.md "Shared cores"), else every core this process may use."""
     rollout_threads: int = 0
     """Torch threads for policy inference during the rollout; 0 = auto: 1 for actors under 1 M parameters
     (two OpenMP threads spinning between small matmuls slow the physics threads that follow: the small preset's

@@ -37,7 +37,7 @@ from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_
 from dexteach.rl.ppo import PPO
 from dexteach.rl.progress import Progress
 from dexteach.rl.schedule import default_plugins
-from dexteach.threads import num_threads
+from dexteach.threads import available_cores, num_threads
 
 # events printed on stderr even without the progress bar: what a teacher watching the log must see
 LOUD_EVENTS = frozenset({"missing_demos", "paused", "command", "add_demos", "command_rejected", "command_dropped"})
@@ -57,7 +57,6 @@ class Trainer:
         prepare_demos: Callable[[DemoData, str], DemoData] | None = None,
     ):
         validate(cfg)  # one clear line per bad value, before anything is built
-        torch.set_num_threads(max(1, cfg.torch_threads))
         runio.seed_everything(cfg.seed)
         self.cfg, self.env, self.device = cfg, env, torch.device(env.device)
         for d in (demos, replay_demos):
@@ -69,7 +68,10 @@ class Trainer:
         self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
         actor_params = sum(p.numel() for n, p in self.policy.named_parameters() if not n.startswith("critic"))
-        self._rollout_threads = cfg.rollout_threads or (1 if actor_params < 1_000_000 else max(1, cfg.torch_threads))
+        small = actor_params < 1_000_000
+        self.torch_threads = cfg.torch_threads or (1 if small else available_cores())
+        torch.set_num_threads(self.torch_threads)
+        self._rollout_threads = cfg.rollout_threads or (1 if small else self.torch_threads)
         self.bc = BehaviourCloning(self.policy, cfg.bc, self.ppo.optimizer)
         n_sub = max(1, len(env.subtasks))
         self.plugins = default_plugins(cfg.method, cfg.curriculum, cfg.stuck, n_sub) if plugins is None else plugins
