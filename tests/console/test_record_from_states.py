@@ -1,0 +1,102 @@
+"""The console's "record and send" path end to end: a real open_scissors IBC-RL run waits for manipulation demos,
+the console records them with the synthetic teacher from the run's saved states and sends them with add-demos,
+the run does BC on them and finishes."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("starlette")
+pytest.importorskip("httpx")
+from starlette.testclient import TestClient  # noqa: E402
+
+from dexteach.cli import main  # noqa: E402
+from dexteach.console.app import ConsoleConfig, create_app  # noqa: E402
+from dexteach.demos import load_demos  # noqa: E402
+from dexteach.rl.control import send_command  # noqa: E402
+
+TASK = "open_scissors"
+TOKEN = "record-token"
+MANIPULATION = 1
+
+
+def _events(run_dir) -> list[dict]:
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        out += rec.get("events", [rec] if "event" in rec else [])
+    return out
+
+
+def _poll(what, proc, timeout=180.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = what()
+        if got:
+            return got
+        assert proc.poll() is None, f"training ended early: {proc.communicate()[0]}"
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_console_records_from_waiting_states_and_sends_them(tmp_path):
+    reach = tmp_path / "reach.hdf5"  # reach demos only: the run waits once it moves on to manipulation
+    assert main(["demos", "synth", "--task", TASK, "--count", "1", "--subtask", "reach", "--out", str(reach)]) == 0
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dexteach.cli", "train", "--task", TASK, "--method", "ibc-rl", "--demos", str(reach),
+         "--on-missing-demos", "wait", "--preset", "small", "--num-envs", "4", "--iterations", "8", "--out",
+         str(run), "--no-progress", "--no-tensorboard", "--cfg", "torch_threads=1", "bc.epochs=2",
+         "policy.actor_hidden=[32,32]", "policy.critic_hidden=[32,32]"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _poll(lambda: any(e.get("event") == "bc" for e in _events(run)), proc)  # BC on reach: the run is live
+        send_command(run, "next-subtask")  # -> manipulation, which has no demos: the run waits
+        _poll((run / "states" / f"waiting_subtask{MANIPULATION}.npz").exists, proc)
+
+        client = TestClient(create_app(ConsoleConfig(root=run, token=TOKEN)), base_url="http://127.0.0.1")
+        auth = {"X-Dexteach-Token": TOKEN}
+        _poll(lambda: client.get("/api/state?run=.").json()["status"]["state"] == "waiting", proc)
+        shown = client.get("/api/state?run=.").json()
+        assert shown["waiting_states"] == {str(MANIPULATION): f"states/waiting_subtask{MANIPULATION}.npz"}
+        resp = client.post("/api/synth", data={"run": ".", "subtask": str(MANIPULATION), "count": "2"},
+                           headers=auth)
+        assert resp.status_code == 200, resp.text
+        assert resp.json()["state"] == "running"
+        job = _poll(lambda: (j := client.get("/api/state?run=.").json()["job"])["state"] != "running" and j, proc)
+        assert job["state"] == "done", job["text"]
+
+        # the synthetic teacher's file: two demos, every step labelled manipulation
+        made = list((run / "teacher_demos").glob(f"synth_subtask{MANIPULATION}_*.hdf5"))
+        assert len(made) == 1 and made[0].name in job["text"]
+        demos = load_demos(made[0])
+        assert len(demos.episodes) == 2
+        assert all(len(ep.subtask) and (ep.subtask == MANIPULATION).all() for ep in demos.episodes)
+
+        # the trainer took them (add_demos), did BC on manipulation and finished
+        def bc_after_add():
+            evs = _events(run)
+            added = [i for i, e in enumerate(evs) if e.get("event") == "add_demos"]
+            return added and any(e.get("event") == "bc" and e.get("subtask") == MANIPULATION
+                                 for e in evs[added[0]:])
+
+        _poll(bc_after_add, proc)
+        assert any(e.get("event") == "command" and e.get("reason") == f"teacher: add-demos {made[0].resolve()}"
+                   for e in _events(run))
+        text, _ = proc.communicate(timeout=180)
+        assert proc.returncode == 0, text
+        assert str(made[0].resolve()) in client.get("/api/state?run=.").json()["demo_paths"]
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
