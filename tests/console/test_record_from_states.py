@@ -69,8 +69,9 @@ def test_console_records_from_waiting_states_and_sends_them(tmp_path):
         _poll(lambda: client.get("/api/state?run=.").json()["status"]["state"] == "waiting", proc)
         shown = client.get("/api/state?run=.").json()
         assert shown["waiting_states"] == {str(MANIPULATION): f"states/waiting_subtask{MANIPULATION}.npz"}
-        resp = client.post("/api/synth", data={"run": ".", "subtask": str(MANIPULATION), "count": "2"},
-                           headers=auth)
+        assert shown["status"]["waiting_subtask"] == MANIPULATION  # what the page posts as the subtask
+        resp = client.post("/api/synth", data={"run": ".", "subtask": str(shown["status"]["waiting_subtask"]),
+                                               "count": "2"}, headers=auth)
         assert resp.status_code == 200, resp.text
         assert resp.json()["state"] == "running"
         job = _poll(lambda: (j := client.get("/api/state?run=.").json()["job"])["state"] != "running" and j, proc)
@@ -100,3 +101,39 @@ def test_console_records_from_waiting_states_and_sends_them(tmp_path):
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
+
+
+def test_a_failing_synthetic_teacher_is_one_line_and_sends_nothing(tmp_path):
+    """The job ends 'failed' with one line when the console cannot write its output folder (a file is in the way)
+    or the synthetic teacher cannot read the states file; no add-demos is sent, and a failed job does not block
+    the next one."""
+    from dexteach.rl.config import PRESETS, to_dict
+
+    run = tmp_path / "run"
+    (run / "states").mkdir(parents=True)
+    cfg = PRESETS["small"]()
+    cfg.task, cfg.method = TASK, "ibc-rl"
+    (run / "config.json").write_text(json.dumps(to_dict(cfg)))
+    (run / "metrics.jsonl").write_text(json.dumps({"iteration": 1, "env_steps": 64, "events": []}) + "\n")
+    (run / "states" / f"waiting_subtask{MANIPULATION}.npz").write_bytes(b"not a zip")
+    (run / "teacher_demos").write_text("a file where the console writes its demos")
+    client = TestClient(create_app(ConsoleConfig(root=run, token=TOKEN)), base_url="http://127.0.0.1")
+    auth = {"X-Dexteach-Token": TOKEN}
+
+    def job_after_post() -> dict:
+        resp = client.post("/api/synth", data={"run": ".", "subtask": str(MANIPULATION), "count": "1"}, headers=auth)
+        assert resp.status_code == 200, resp.text
+        end = time.monotonic() + 120
+        while (job := client.get("/api/state?run=.").json()["job"])["state"] == "running":
+            assert time.monotonic() < end, "the synthetic-demo job never ended"
+            time.sleep(0.1)
+        return job
+
+    job = job_after_post()
+    assert job["state"] == "failed" and job["text"].startswith("FileExistsError: ")
+    (run / "teacher_demos").unlink()
+    job = job_after_post()  # accepted: the failed job holds nothing
+    assert job["state"] == "failed"
+    assert job["text"].startswith("dexteach demos synth: error: ") and "cannot read states file" in job["text"]
+    assert not (run / "commands").exists() or not any((run / "commands").glob("*.json"))
+    assert not list((run / "teacher_demos").glob("*.hdf5"))  # nothing half-written is offered as a demo file

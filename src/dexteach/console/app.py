@@ -39,6 +39,7 @@ from dexteach.rl.control import COMMAND_NAMES, send_command
 STATIC = Path(__file__).parent / "static"
 TOKEN_HEADER = "x-dexteach-token"
 LOOPBACK_HOSTS = ["127.0.0.1", "localhost", "::1", "[::1]"]
+SYNTH_TIMEOUT_S = 1800  # longest a synthetic-demo job may run
 
 
 @dataclass
@@ -71,6 +72,7 @@ class Console:
         self._scanned = 0.0
         self._demo_scan: tuple[float, list[str]] = (-1e9, [])
         self._lock = threading.Lock()
+        self.synth_lock = threading.Lock()
         self.rescan(force=True)
 
     @property
@@ -332,7 +334,8 @@ def create_app(cfg: ConsoleConfig) -> Starlette:
             return _error("wrong or missing token", 403)
         try:
             run = console.run(form.get("run"))
-            job = _start_synth(console, run, str(form.get("subtask", "")), str(form.get("count", "3")))
+            job = await run_in_threadpool(_start_synth, console, run, str(form.get("subtask", "")),
+                                          str(form.get("count", "3")))
         except DexteachError as exc:
             return _error(str(exc))
         return JSONResponse(job)
@@ -373,28 +376,33 @@ def _start_synth(console: Console, run: state.Run, subtask: str, count: str) -> 
     states = state.waiting_states(run.path)
     if i not in states:
         raise DexteachError(f"the learner saved no states for subtask {i} (states/waiting_subtask{i}.npz)")
-    job = console.jobs.get(run.rel)
-    if job and job.get("state") == "running":
-        raise DexteachError("synthetic demos are already being recorded")
     out = run.path / "teacher_demos" / f"synth_subtask{i}_{time.strftime('%Y%m%d-%H%M%S')}.hdf5"
     argv = [sys.executable, "-m", "dexteach.cli", "demos", "synth", "--task", str(config["task"]),
             "--subtask", names[i], "--from-state", str(run.path / states[i]), "--count", str(n), "--out", str(out)]
     job = {"state": "running", "text": f"recording {n} synthetic demo(s) of subtask {i} ({names[i]})"}
-    console.jobs[run.rel] = job
+    with console.synth_lock:  # one job per run: check and claim together
+        current = console.jobs.get(run.rel)
+        if current and current.get("state") == "running":
+            raise DexteachError("synthetic demos are already being recorded")
+        console.jobs[run.rel] = job
 
     def work() -> None:
-        out.parent.mkdir(exist_ok=True)
-        proc = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
-        if proc.returncode != 0:
-            lines = (proc.stderr or proc.stdout).strip().splitlines()
-            job.update(state="failed", text=lines[-1] if lines else f"exit status {proc.returncode}")
-            return
         try:
+            out.parent.mkdir(exist_ok=True)
+            proc = subprocess.run(argv, capture_output=True, text=True, timeout=SYNTH_TIMEOUT_S)
+            if proc.returncode != 0:
+                lines = (proc.stderr or proc.stdout).strip().splitlines()
+                job.update(state="failed", text=lines[-1] if lines else f"exit status {proc.returncode}")
+                return
             demos_view.load_checked(out, config)
             send_command(run.path, "add-demos", str(out))
             job.update(state="done", text=f"sent {out.name} to the learner with add-demos")
         except DexteachError as exc:
             job.update(state="failed", text=str(exc))
+        except subprocess.TimeoutExpired:
+            job.update(state="failed", text=f"the synthetic teacher took over {SYNTH_TIMEOUT_S} s and was stopped")
+        except Exception as exc:  # the job must never stay 'running' (that would block every later job)
+            job.update(state="failed", text=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
 
     threading.Thread(target=work, name="console-synth", daemon=True).start()
     return job
