@@ -50,12 +50,13 @@ def euler_xyz_signed(q: torch.Tensor) -> torch.Tensor:
     return torch.where(e <= -torch.pi, e + 2 * torch.pi, e)
 
 
-def relative_euler(q: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
-    """The rotation from ``start`` to ``q`` (world frame: ``q * conj(start)``) as `euler_xyz_signed` angles.
+def relative_euler(q: torch.Tensor, start_conj: torch.Tensor) -> torch.Tensor:
+    """The rotation from a start orientation to ``q`` (world frame: ``q * start_conj``) as `euler_xyz_signed` angles.
 
-    Zero at the start orientation and continuous around it whatever the start is (no gimbal lock there).
+    ``start_conj`` is the start quaternion's conjugate (constant per env: computed once). Zero at the start
+    orientation and continuous around it whatever the start is (no gimbal lock there).
     """
-    return euler_xyz_signed(quat_mul(q, quat_conj(start)))
+    return euler_xyz_signed(quat_mul(q, start_conj))
 
 
 def yaw_quat(yaw: float | torch.Tensor) -> torch.Tensor:

@@ -101,6 +101,8 @@ class BimanualTask(ABC):
         self.last_actions = torch.zeros(n, C.ACTION_DIM, device=dev)
         self._obs_noise = torch.zeros(n, self.obs_dim, device=dev)
         self._act_noise = torch.zeros(n, C.ACTION_DIM, device=dev)
+        self._noise_on = {w: self.cfg.noise_on(w) for w in ("obs", "action")}  # fixed for the env's life
+        self._gaussian_obs = self.cfg.noise_kind == "gaussian" and self._noise_on["obs"]
         self._obs_white = torch.zeros(n if self._gaussian_obs else 0, self.obs_dim, device=dev)  # this step's
         self._obs = torch.zeros(n, self.obs_dim, device=dev)
         self._home_rows, self._home_obs = self._start_state()
@@ -212,7 +214,8 @@ class BimanualTask(ABC):
         mujoco.mj_kinematics(m, d)
         obj = m.body(self.object_body).id
         self._home_obj_pose = np.concatenate([d.xpos[obj], d.xquat[obj]])
-        self._forearm_start = t(np.stack([d.xquat[m.body(C.name(h, "forearm")).id] for h in C.HANDS]))  # (2, 4)
+        start = np.stack([d.xquat[m.body(C.name(h, "forearm")).id] for h in C.HANDS])  # (2, 4)
+        self._forearm_start_conj = quat_conj(t(start))  # the hand_euler frame of the default layout
         self._qpos_home_t = t(self._qpos_home)
         self._build_obs_plan(jq, jd, lo, hi)
 
@@ -306,7 +309,7 @@ class BimanualTask(ABC):
         a = torch.where(bad_action[:, None], torch.zeros_like(a), a).clamp(-1.0, 1.0)
         if self.global_step % self.cfg.noise_period == 0 or self.cfg.noise_kind == "white":
             self._redraw_noise(None)
-        if self.cfg.noise_on("action"):
+        if self._noise_on["action"]:
             a = (a + self._act_noise + self._white("action")).clamp(-1.0, 1.0)
         self._draw_obs_white()
         self._apply(a)
@@ -382,7 +385,7 @@ class BimanualTask(ABC):
         self.episode_step.masked_fill_(done, 0)
         self.last_actions.masked_fill_(done[:, None], 0.0)
         start = self._home_obs.expand_as(obs)
-        if self.cfg.noise_on("obs"):
+        if self._noise_on["obs"]:
             start = start + self._noise_now()
         obs = torch.where(done[:, None], start, obs)
         self._obs = obs
@@ -452,14 +455,14 @@ class BimanualTask(ABC):
 
     def _observe(self, src: torch.Tensor, q: Quantities, ids: torch.Tensor | None = None) -> torch.Tensor:
         obs = self._observe_clean(src, q, ids)
-        if self.cfg.noise_on("obs"):
+        if self._noise_on["obs"]:
             obs += self._noise_now(ids)
         return obs
 
     def _reset_obs(self, ids: torch.Tensor) -> torch.Tensor:
         """Observation right after a reset: the cached start observation plus each env's noise."""
         obs = self._home_obs.expand(ids.numel(), -1).clone()
-        if self.cfg.noise_on("obs"):
+        if self._noise_on["obs"]:
             obs += self._noise_now(ids)
         return obs
 
@@ -468,7 +471,7 @@ class BimanualTask(ABC):
         last = (self.last_actions if ids is None else self.last_actions[ids]).to(src.dtype).view(n, 2, -1)
         quat = src[:, self._forearm_quat_idx]  # (n, 2, 4)
         if self.cfg.euler_frame == "start":  # continuous around the start pose (the default layout)
-            euler = relative_euler(quat, self._forearm_start.expand_as(quat))
+            euler = relative_euler(quat, self._forearm_start_conj.expand_as(quat))
         else:  # the reference's absolute angles in [0, 2 pi), seams and gimbal lock included
             euler = euler_xyz(quat)  # (n, 2, 3)
         parts = [src, torch.cat([euler, last], dim=-1).view(n, -1)]  # computed blocks in declaration order
@@ -491,10 +494,6 @@ class BimanualTask(ABC):
         self.backend.write_rows(ids, self._home_rows)
         self.episode_step[ids] = 0
         self.last_actions[ids] = 0.0
-
-    @property
-    def _gaussian_obs(self) -> bool:
-        return self.cfg.noise_kind == "gaussian" and self.cfg.noise_on("obs")
 
     def noise_scale(self) -> float:
         """Isaac's schedule factor of the ``gaussian`` noise now (1 for the other kinds).
