@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from dexteach.proc import die_with_parent
+
 CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.exists():
     pytest.skip("no /usr/bin/chromium: apt-get install -y chromium", allow_module_level=True)
@@ -28,7 +30,7 @@ DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img" / "console.png"
 def _start(argv, cwd):
     """Start a dexteach process; return it and the console URL it prints."""
     proc = subprocess.Popen([sys.executable, "-m", "dexteach.cli", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, cwd=cwd)
+                            stderr=subprocess.STDOUT, text=True, cwd=cwd, preexec_fn=die_with_parent)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
     deadline, seen = time.monotonic() + 120, []
@@ -144,10 +146,10 @@ def test_a_wrong_token_is_refused(browser, toy_run):
 
 def test_renders_a_simulator_task_from_its_checkpoint(browser, tmp_path):
     run = tmp_path / "sim"
-    train = subprocess.Popen([sys.executable, "-m", "dexteach.cli", "train", "--task", "open_scissors", "--method",
-                              "ppo", "--preset", "small", "--num-envs", "4", "--iterations", "100000", "--out",
-                              str(run), "--no-progress", "--no-tensorboard", "--cfg", "torch_threads=1",
-                              "log.save_interval=2"], cwd=tmp_path, stdout=subprocess.DEVNULL)
+    argv = [sys.executable, "-m", "dexteach.cli", "train", "--task", "open_scissors", "--method", "ppo", "--preset",
+            "small", "--num-envs", "4", "--iterations", "100000", "--out", str(run), "--no-progress",
+            "--no-tensorboard", "--cfg", "torch_threads=1", "log.save_interval=2"]
+    train = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.DEVNULL, preexec_fn=die_with_parent)
     console = None
     try:
         deadline = time.monotonic() + 180

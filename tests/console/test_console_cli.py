@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("uvicorn")
 
+from dexteach.proc import die_with_parent
 from dexteach.rl import save_npz, toy_demos  # noqa: E402
 
 
@@ -69,7 +70,7 @@ def test_train_console_dies_with_the_trainer(tmp_path):
                              "--demos", str(tmp_path / "toy.npz"), "--preset", "small", "--num-envs", "8",
                              "--iterations", "100000", "--out", str(tmp_path / "run"), "--no-progress",
                              "--no-tensorboard", "--cfg", "torch_threads=1", "--console", "--console-port", "0"],
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
     url = _url_of(proc)
     port = url.split("/#")[0].rsplit(":", 1)[1]
     with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/runs", timeout=30) as resp:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ipaddress
 import secrets
+import signal
 import socket
 import subprocess
 import sys
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from dexteach.console.app import ConsoleConfig, create_app
 from dexteach.errors import DexteachError
+from dexteach.proc import die_with_parent_by
 
 
 def is_loopback(host: str) -> bool:
@@ -68,18 +70,7 @@ def serve(root: Path, host: str = "127.0.0.1", port: int = 8765, token: str | No
     server.run(sockets=[sock])
 
 
-def _die_with_parent() -> None:
-    """In the child (Linux): get SIGTERM when the trainer dies, however it dies."""
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def spawn(root: Path, host: str, port: int) -> subprocess.Popen:
     """Start ``dexteach console ROOT`` as a child process (what ``train --console`` does); its URL goes to stdout."""
     argv = [sys.executable, "-m", "dexteach.cli", "console", str(root), "--host", host, "--port", str(port)]
-    return subprocess.Popen(argv, preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    return subprocess.Popen(argv, preexec_fn=die_with_parent_by(signal.SIGTERM))

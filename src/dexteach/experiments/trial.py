@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from typing import Any
 
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Trial
+from dexteach.proc import die_with_parent
 
 DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
 KEEP_ON_RESTART = {TRIAL, STATE, LOG}
@@ -128,13 +128,6 @@ def check_identity(trial: Trial, run_dir: Path) -> None:
                             "use another --out")
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
 def _fresh_start(run_dir: Path) -> None:
     """Remove what an attempt killed before its first checkpoint left (at most one checkpoint interval)."""
     import shutil
@@ -165,7 +158,7 @@ def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int) -> dict[st
         log.write(f"--- attempt {attempt} on {socket.gethostname()}: dexteach {' '.join(argv)}\n")
         log.flush()
         child = subprocess.Popen([sys.executable, "-m", "dexteach.cli", *argv], stdout=log,
-                                 stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
+                                 stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent)
         _write_json(out / STATE, {"state": "running", "attempt": attempt, "host": socket.gethostname(),
                                   "pid": os.getpid(), "child": child.pid, "resumed": resume, "since": t0})
         rc = child.wait()
