@@ -6,6 +6,7 @@ no-op. Pass `die_with_parent` (or `die_with_parent_by`) as ``preexec_fn`` to ``s
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -34,3 +35,14 @@ def die_with_parent() -> None:  # pragma: no cover - runs in the child between f
     fn = die_with_parent_by(signal.SIGKILL)
     if fn is not None:
         fn()
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` exists on this host (someone else's process counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -33,6 +33,7 @@ import numpy as np
 from dexteach.demos.episode import ATTRS, Episode
 from dexteach.errors import DexteachError
 from dexteach.filters import FilterConfig, filter_actions
+from dexteach.proc import pid_alive
 
 FORMAT = "dexteach-demos/1"
 _INFOS = ("actions_raw", "states", "success", "subtask", "timestamps", "hand_joints", "hand_valid", "palm")
@@ -219,21 +220,11 @@ def clean_stale_tmp(path: str | os.PathLike) -> list[Path]:
         return removed
     for tmp in path.parent.glob(f"{_tmp_prefix(path)}*.tmp"):
         pid_text = tmp.name[len(_tmp_prefix(path)):].split(".", 1)[0]
-        if pid_text.isdigit() and int(pid_text) != os.getpid() and _pid_alive(int(pid_text)):
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and pid_alive(int(pid_text)):
             continue
         tmp.unlink(missing_ok=True)
         removed.append(tmp)
     return removed
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # somebody else's process: alive
-        return True
-    return True
 
 
 def save_demos(dataset: DemoDataset, path: str | os.PathLike) -> Path:

@@ -26,7 +26,7 @@ from typing import Any
 
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Trial
-from dexteach.proc import die_with_parent
+from dexteach.proc import die_with_parent, pid_alive
 
 DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
 KEEP_ON_RESTART = {TRIAL, STATE, LOG}
@@ -67,16 +67,6 @@ def last_row(run_dir: Path) -> dict[str, Any] | None:
     return None
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def trial_state(run_dir: Path, budget: int) -> str:
     """The state (done, running, interrupted, failed or pending) from the trial dir's files alone."""
     run_dir = Path(run_dir)
@@ -85,7 +75,7 @@ def trial_state(run_dir: Path, budget: int) -> str:
         return "done"
     state = read_json(run_dir / STATE) or {}
     if state.get("state") == "running":
-        if state.get("host") == socket.gethostname() and not _alive(int(state.get("child") or state.get("pid", 0))):
+        if state.get("host") == socket.gethostname() and not pid_alive(int(state.get("child") or state.get("pid", 0))):
             return "interrupted"
         return "running"
     if state.get("state") == "failed":

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from dexteach.errors import DexteachError
+from dexteach.proc import pid_alive
 
 CHECKPOINT = "checkpoint.pt"
 METRICS = "metrics.jsonl"
@@ -140,22 +141,12 @@ def load_policy_weights(module: torch.nn.Module, weights: dict[str, Any], path: 
     module.load_state_dict(weights)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def clean_stale_tmp(run_dir: str | Path) -> list[Path]:
     """Remove ``.NAME.tmp<PID>`` files of atomic writes whose process is gone; returns what was removed."""
     removed = []
     for p in Path(run_dir).iterdir() if Path(run_dir).is_dir() else ():
         m = _TMP.match(p.name)
-        if m and p.is_file() and int(m.group(1)) != os.getpid() and not _pid_alive(int(m.group(1))):
+        if m and p.is_file() and int(m.group(1)) != os.getpid() and not pid_alive(int(m.group(1))):
             p.unlink(missing_ok=True)
             removed.append(p)
     return removed

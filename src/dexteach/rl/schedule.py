@@ -101,15 +101,20 @@ class StuckReplay(_Base):
 
     def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
         """Append r_bar (when R_e is full) and replay when stuck."""
-        r_bar = metrics.get("r_bar")
-        if r_bar is None:
-            return
-        self.history.append(float(r_bar))
-        if is_stuck(self.history, self.cfg.window):
-            oldest = self.history[0]
-            self.history.clear()
-            trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+        if self._stuck(trainer, metrics.get("r_bar")):
             trainer.replay(reason="stuck")
+
+    def _stuck(self, trainer: Trainer, r_bar: float | None) -> bool:
+        """Append r_bar to R_u; when eq 19 says stuck, log it, clear R_u and return True."""
+        if r_bar is None:
+            return False
+        self.history.append(float(r_bar))
+        if not is_stuck(self.history, self.cfg.window):
+            return False
+        oldest = self.history[0]
+        self.history.clear()
+        trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+        return True
 
     def state_dict(self) -> dict[str, Any]:
         """R_u."""
@@ -274,12 +279,5 @@ class ScopedReplay(StuckReplay):
             self.history.clear()
             self._replay(trainer, f"fixed replay after iteration {trainer.iteration}")
             return
-        r_bar = metrics.get("r_bar")
-        if not self.detect or r_bar is None:
-            return
-        self.history.append(float(r_bar))
-        if is_stuck(self.history, self.cfg.window):
-            oldest = self.history[0]
-            self.history.clear()
-            trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+        if self.detect and self._stuck(trainer, metrics.get("r_bar")):
             self._replay(trainer, "stuck")
