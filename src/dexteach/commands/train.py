@@ -275,7 +275,8 @@ class TrainCmd:
         elif self.force:
             clear_run_dir(out)  # only now: bad input above leaves the old run as it was
         for key, (_, info) in loaded.items():  # after a restore, which starts the event list afresh
-            trainer.log_event("demos", f"{key}: {info['episodes']} demo(s), {info['pairs']} pairs, filter "
+            flag = "--" + key.replace("_", "-")
+            trainer.log_event("demos", f"{flag}: {info['episodes']} demo(s), {info['pairs']} pairs, filter "
                               f"{cfg.filter.method} ({info['changed_share']:.1%} of action components changed)"
                               + (f", rescored for {', '.join(info['rescored'])}" if info.get("rescored") else ""),
                               which=key, **info)
