@@ -24,32 +24,7 @@ TOKEN = "record-token"
 MANIPULATION = 1
 
 
-def _events(run_dir) -> list[dict]:
-    path = run_dir / "metrics.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        out += rec.get("events", [rec] if "event" in rec else [])
-    return out
-
-
-def _poll(what, proc, timeout=180.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = what()
-        if got:
-            return got
-        assert proc.poll() is None, f"training ended early: {proc.communicate()[0]}"
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def test_console_records_from_waiting_states_and_sends_them(tmp_path):
+def test_console_records_from_waiting_states_and_sends_them(tmp_path, events_of, poll_run):
     reach = tmp_path / "reach.hdf5"  # reach demos only: the run waits once it moves on to manipulation
     assert main(["demos", "synth", "--task", TASK, "--count", "1", "--subtask", "reach", "--out", str(reach)]) == 0
     run = tmp_path / "run"
@@ -60,13 +35,13 @@ def test_console_records_from_waiting_states_and_sends_them(tmp_path):
          "policy.actor_hidden=[32,32]", "policy.critic_hidden=[32,32]"],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        _poll(lambda: any(e.get("event") == "bc" for e in _events(run)), proc)  # BC on reach: the run is live
+        poll_run(lambda: any(e.get("event") == "bc" for e in events_of(run)), proc)  # BC on reach: the run is live
         send_command(run, "next-subtask")  # -> manipulation, which has no demos: the run waits
-        _poll((run / "states" / f"waiting_subtask{MANIPULATION}.npz").exists, proc)
+        poll_run((run / "states" / f"waiting_subtask{MANIPULATION}.npz").exists, proc)
 
         client = TestClient(create_app(ConsoleConfig(root=run, token=TOKEN)), base_url="http://127.0.0.1")
         auth = {"X-Dexteach-Token": TOKEN}
-        _poll(lambda: client.get("/api/state?run=.").json()["status"]["state"] == "waiting", proc)
+        poll_run(lambda: client.get("/api/state?run=.").json()["status"]["state"] == "waiting", proc)
         shown = client.get("/api/state?run=.").json()
         assert shown["waiting_states"] == {str(MANIPULATION): f"states/waiting_subtask{MANIPULATION}.npz"}
         assert shown["status"]["waiting_subtask"] == MANIPULATION  # what the page posts as the subtask
@@ -74,7 +49,7 @@ def test_console_records_from_waiting_states_and_sends_them(tmp_path):
                                                "count": "2"}, headers=auth)
         assert resp.status_code == 200, resp.text
         assert resp.json()["state"] == "running"
-        job = _poll(lambda: (j := client.get("/api/state?run=.").json()["job"])["state"] != "running" and j, proc)
+        job = poll_run(lambda: (j := client.get("/api/state?run=.").json()["job"])["state"] != "running" and j, proc)
         assert job["state"] == "done", job["text"]
 
         # the synthetic teacher's file: two demos, every step labelled manipulation
@@ -86,14 +61,14 @@ def test_console_records_from_waiting_states_and_sends_them(tmp_path):
 
         # the trainer took them (add_demos), did BC on manipulation and finished
         def bc_after_add():
-            evs = _events(run)
+            evs = events_of(run)
             added = [i for i, e in enumerate(evs) if e.get("event") == "add_demos"]
             return added and any(e.get("event") == "bc" and e.get("subtask") == MANIPULATION
                                  for e in evs[added[0]:])
 
-        _poll(bc_after_add, proc)
+        poll_run(bc_after_add, proc)
         assert any(e.get("event") == "command" and e.get("reason") == f"teacher: add-demos {made[0].resolve()}"
-                   for e in _events(run))
+                   for e in events_of(run))
         text, _ = proc.communicate(timeout=180)
         assert proc.returncode == 0, text
         assert str(made[0].resolve()) in client.get("/api/state?run=.").json()["demo_paths"]

@@ -5,7 +5,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import torch
@@ -17,33 +16,7 @@ torch.set_num_threads(1)
 TASK = "open_scissors"
 
 
-def _events(run_dir) -> list[dict]:
-    path = run_dir / "metrics.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        out += rec.get("events", [rec] if "event" in rec else [])
-    return out
-
-
-def _poll(what, proc, timeout=240.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        got = what()
-        if got:
-            return got
-        assert proc.poll() is None, f"training ended early: {proc.communicate()[0]}"
-        time.sleep(0.2)
-    proc.kill()
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def test_waiting_run_saves_states_and_demos_start_there(tmp_path):
+def test_waiting_run_saves_states_and_demos_start_there(tmp_path, events_of, poll_run):
     reach = tmp_path / "reach.hdf5"  # demos of the reach subtask only: the run must wait at manipulation
     assert main(["demos", "synth", "--task", TASK, "--count", "2", "--subtask", "reach", "--out", str(reach)]) == 0
     assert load_demos(reach).subtask_lengths(1).size == 0
@@ -54,16 +27,16 @@ def test_waiting_run_saves_states_and_demos_start_there(tmp_path):
          str(run), "--no-progress", "--no-tensorboard", "--cfg", "torch_threads=1", "bc.epochs=2"],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        _poll(lambda: any(e.get("event") == "bc" for e in _events(run)), proc)  # BC on reach: the run is live
+        poll_run(lambda: any(e.get("event") == "bc" for e in events_of(run)), proc)  # BC on reach: the run is live
         assert main(["teach-cmd", str(run), "next-subtask"]) == 0  # -> manipulation, which has no demos
         states = run / "states" / "waiting_subtask1.npz"
-        _poll(states.exists, proc)
+        poll_run(states.exists, proc)
         with np.load(states, allow_pickle=False) as z:  # plain arrays only
             data = {k: z[k] for k in z.files}
         assert str(data["task"]) == TASK and str(data["subtask_name"]) == "manipulation"
         assert json.loads(str(data["task_config"]))["reward"] == "thesis"
         assert data["physics.qpos"].shape[0] == 4 and data["episode_step"].shape == (4,)
-        msg = _poll(lambda: [e["reason"] for e in _events(run) if e.get("event") == "waiting_states"], proc)[0]
+        msg = poll_run(lambda: [e["reason"] for e in events_of(run) if e.get("event") == "waiting_states"], proc)[0]
         assert f"dexteach demos record --task {TASK} --subtask manipulation --from-state {states}" in msg
         assert f"dexteach teach-cmd {run} add-demos" in msg
         # the teacher records from the run dir while the run waits: demo i starts in saved state i
@@ -80,7 +53,7 @@ def test_waiting_run_saves_states_and_demos_start_there(tmp_path):
             assert np.array_equal(ep.states[0][keep], codec.from_env_state(data, i)[keep])
             assert np.array_equal(ep.obs[0], data["obs"][i]) and (ep.subtask == 1).all()
         assert main(["teach-cmd", str(run), "continue"]) == 0
-        _poll(lambda: any("continuing without BC" in e.get("reason", "") for e in _events(run)), proc)
+        poll_run(lambda: any("continuing without BC" in e.get("reason", "") for e in events_of(run)), proc)
         text, _ = proc.communicate(timeout=300)
         assert proc.returncode == 0, text
     finally:
