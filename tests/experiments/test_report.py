@@ -25,6 +25,7 @@ def write_experiment(root, task="open_scissors"):
                 rows.append({"iteration": it, "env_steps": it * 512, "normalised_return": v,
                              "success_rate": 0.5 * seed, "events": events})
             (run / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+            (run / "done.json").write_text(json.dumps({"iterations": 20}))  # finished, as the runner marks it
             trials.append({"task": task, "group": group, "seed": seed, "iterations": 20})
     (root / "experiment.json").write_text(json.dumps({
         "name": "hand", "title": "hand-made", "figure": "", "preset": "small", "tasks": [task],
@@ -64,3 +65,15 @@ def test_ratio_when_every_seed_reaches(tmp_path):
     # ibc-rl 10 vs ppo 15 iterations to 0.64 -> ratio 0.67 <= 0.75: agrees
     assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | 0.67 |" in md
     assert "ratio 0.67: agrees (IBC-RL clearly faster)." in md
+
+
+def test_unfinished_trials_are_left_out_and_counted(tmp_path):
+    from dexteach.experiments.report import task_stats
+
+    write_experiment(tmp_path)
+    exp = json.loads((tmp_path / "experiment.json").read_text())
+    full, _ = task_stats(tmp_path, exp, "open_scissors")
+    (tmp_path / "open_scissors" / "ppo" / "seed0" / "done.json").unlink()  # killed before its budget
+    part, _ = task_stats(tmp_path, exp, "open_scissors")
+    ppo_full, ppo_part = (next(g for g in gs if g.name == "ppo") for gs in (full, part))
+    assert len(ppo_part.curves) == len(ppo_full.curves) - 1 and ppo_part.unfinished == 1

@@ -22,6 +22,7 @@ import numpy as np
 
 from dexteach.errors import DexteachError
 from dexteach.experiments.status import load_experiment
+from dexteach.experiments.trial import trial_state
 from dexteach.plots import read_metrics
 
 LEVELS = (0.5, 0.8)
@@ -115,6 +116,8 @@ class GroupStats:
     curves: list[Curve]
     finals: list[float]
     reach: dict[float, list[int | None]]
+    unfinished: int = 0
+    """Trials of the group that have not reached their budget: left out of every number (never mixed in)."""
 
     def mean_reach(self, level: float) -> float | None:
         """Mean iterations to `level` when every seed reached it, else None."""
@@ -126,13 +129,17 @@ def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float
     """Per group on `task`: curves, finals and iterations to each level; and the best final."""
     groups: list[GroupStats] = []
     for name, label in exp["groups"].items():
-        curves = []
+        curves, unfinished = [], 0
         for t in exp["trials"]:
             if t["task"] == task and t["group"] == name:
-                c = read_curve(out / task / name / f"seed{t['seed']}", t["iterations"])
+                run_dir = out / task / name / f"seed{t['seed']}"
+                if trial_state(run_dir, t["iterations"]) != "done":  # a partial curve is not a final result
+                    unfinished += 1
+                    continue
+                c = read_curve(run_dir, t["iterations"])
                 if c is not None:
                     curves.append(c)
-        groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}))
+        groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}, unfinished))
     means = [m for m in (nanmean(g.finals) for g in groups) if not math.isnan(m)]
     best = float(max(means)) if means else math.nan
     for g in groups:
@@ -301,6 +308,9 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
                   else "No data yet.", "",
                   f"| group | seeds | final norm. return | its to 50 % | its to 80 % | ratio to {ref.label} (80 %) "
                   "| final success |", "|---|---|---|---|---|---|---|"]
+        left = sum(g.unfinished for g in groups)
+        if left:
+            lines[-2:-2] = [f"{left} unfinished trial(s) left out of every number below.", ""]
         for g in groups:
             r, r_ref = g.mean_reach(0.8), ref.mean_reach(0.8)
             ratio = f"{r / r_ref:.2f}" if r is not None and r_ref else "n/a"
