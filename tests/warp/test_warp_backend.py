@@ -55,6 +55,13 @@ def test_fields_are_live_float32_views(warp_env, c_env):
     assert np.array_equal(wb.get_state()["qpos"], before["qpos"])  # get_state is a copy, set_state restores
 
 
+def test_backend_satisfies_the_protocol(warp_env):
+    from dexteach.sim.backend import Backend
+
+    assert isinstance(warp_env.backend, Backend)  # every declared member, instance attributes included
+    assert warp_env.backend.nthread == 1 and warp_env.backend.masked_resets
+
+
 def test_one_step_agrees_with_c_engine(warp_env, c_env, c_states):
     wb, cb = warp_env.backend, c_env.backend
     qerr, verr = [], []
@@ -112,7 +119,7 @@ def test_cpu_graph_capture_is_bit_identical(contact_free, warp_env, c_states):
     pairs = [(graph, plain)]
     # and the contact model: the task env's backend (captured) against a plain one on its model
     wb = warp_env.backend
-    pairs.append((wb, WarpBackend(wb.model, wb.num_envs, device="cpu", task=TASK, graph=False)))
+    pairs.append((wb, WarpBackend(wb.model, wb.num_envs, device="cpu", pool=warp_env.warp_pool, graph=False)))
     for a, b in pairs:
         s = st if a is graph else c_states[3]
         a.set_state(s)
@@ -200,15 +207,12 @@ def test_scene_matches_conftest(scene):
     assert scene == {"task": TASK, "config": CONFIG, "num_envs": NUM_ENVS}
 
 
-def test_pool_sizes_overridable(monkeypatch):
-    from dexteach.sim.warp_backend import POOL_SIZES, pool_size
-
-    p = POOL_SIZES[TASK]
-    assert pool_size(TASK, 4096) == (p.nconmax, p.njmax, p.nconmax * 4096)
-    assert pool_size(TASK, 1)[2] == p.ncon_world  # few worlds: the pool never drops below one busy world
-    assert pool_size(TASK, 10, nconmax=5, njmax=50) == (5, 50, 50)
-    monkeypatch.setenv("DEXTEACH_WARP_NJMAX", "77")
-    assert pool_size(TASK, 10)[1] == 77
+def test_task_pool_sizes_reach_the_backend(warp_env):
+    """The task's declared pools size the worlds (8 envs: the pooled buffer is nconmax * 8, above ncon_world)."""
+    p = warp_env.warp_pool
+    b = warp_env.backend
+    assert p == warp_env.__class__.warp_pool and p.nconmax * NUM_ENVS > p.ncon_world
+    assert (b.nconmax, b.njmax, b.naconmax) == (p.nconmax, p.njmax, p.nconmax * NUM_ENVS)
 
 
 def test_overflow_is_detected_counted_and_reset(warp_cache, monkeypatch):

@@ -14,7 +14,7 @@ forces) describe the last substep, as after ``mj_step``.
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import mujoco
 import mujoco.batch
@@ -34,12 +34,23 @@ OUTPUT_FIELDS: tuple[str, ...] = ("sensordata", "qfrc_actuator", "qfrc_constrain
 _VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
+@runtime_checkable
 class Backend(Protocol):
-    """What the task layer needs from a physics engine."""
+    """What the task layer (and rendering, demos, benchmarks) needs from a physics engine.
+
+    ``tests/sim/test_backend_protocol.py`` checks that both backends implement every member and that ``src/``
+    reads nothing else from a backend.
+    """
 
     model: mujoco.MjModel
     num_envs: int
     device: torch.device
+    dtype: torch.dtype
+    """Float dtype of the fields; the task layer computes in it (C: float64, Warp: float32)."""
+    nthread: int
+    """Host threads stepping the physics (benchmarks report it)."""
+    masked_resets: bool
+    """Finished envs are reset with `write_rows_masked` (no host sync) instead of `write_rows` with indices."""
 
     def field(self, name: str) -> torch.Tensor:
         """Live (num_envs, ...) tensor over a state or output field."""
@@ -49,8 +60,8 @@ class Backend(Protocol):
         """Advance every env by ``nstep`` physics steps (controls and applied wrenches already written)."""
         ...
 
-    def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
-        """Reset envs ``ids`` to model defaults, write their qpos/qvel and make derived fields current."""
+    def overflow(self) -> torch.Tensor | None:
+        """(N,) bool: envs whose last `step` overflowed a fixed engine buffer (wrong physics); None: never."""
         ...
 
     def reset_to_key(self, ids: torch.Tensor, key: int) -> None:
@@ -64,12 +75,20 @@ class Backend(Protocol):
         """
         ...
 
+    def write_rows_masked(self, mask: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
+        """`write_rows` for the envs where the (N,) bool ``mask`` is set."""
+        ...
+
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of every env's full state."""
         ...
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a state from `get_state`, including derived fields."""
+        ...
+
+    def data(self, env: int) -> mujoco.MjData:
+        """One env as an ``MjData`` with derived fields computed (for rendering and debugging)."""
         ...
 
 
@@ -80,6 +99,10 @@ def default_threads() -> int:
 
 class CBackend:
     """MuJoCo's C engine over ``mujoco.batch.Batch`` (float64, CPU)."""
+
+    dtype = torch.float64
+    #: Resets go by index (`write_rows`): the envs' rows are host memory, so a mask would only add work.
+    masked_resets = False
 
     def __init__(self, model: mujoco.MjModel, num_envs: int, *, nthread: int | None = None,
                  current_sensors: bool = True) -> None:
@@ -110,15 +133,9 @@ class CBackend:
         """Advance all envs; instabilities are reset by MuJoCo itself and show up as a rewound ``time``."""
         self._batch.step(None, nstep, self._stage)
 
-    def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
-        """Model-default reset of ``ids``, then the given qpos/qvel, then a forward pass for those envs only."""
-        idx = ids.cpu().numpy().astype(np.int64)
-        if idx.size == 0:
-            return
-        self._batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
-        self._np["qpos"][idx] = qpos.cpu().numpy()
-        self._np["qvel"][idx] = qvel.cpu().numpy()
-        self._batch.forward(idx)
+    def overflow(self) -> None:
+        """Never: the C engine grows its contact and constraint buffers as needed."""
+        return None
 
     def reset_to_key(self, ids: torch.Tensor, key: int) -> None:
         """Keyframe reset of ``ids`` with its forward pass, in one engine call (the cheapest reset)."""
@@ -131,6 +148,10 @@ class CBackend:
         idx = ids.cpu().numpy()
         for f in STATE_FIELDS:
             self._np[f][idx] = rows[f]
+
+    def write_rows_masked(self, mask: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
+        """`write_rows` for the envs where the (N,) bool ``mask`` is set."""
+        self.write_rows(mask.nonzero().flatten(), rows)
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Copies of all state fields."""

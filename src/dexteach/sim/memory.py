@@ -1,8 +1,8 @@
 """Memory estimate of a batch of envs, so that a too large ``num_envs`` is refused in one line before it is built.
 
 Per env, the C backend keeps one `mujoco.MjData` (its dense buffer, ``nbuffer`` bytes, plus the part of its
-contact arena a step uses, about as much again: measured 0.50 MB of RSS per env on open_scissors and 0.60 MB on
-grasp_and_place, 256 envs after 30 zero-action steps) and the task layer keeps a few float64 source rows and
+contact arena a step uses, about as much again: measured 0.50-0.60 MB of RSS per env on the task scenes, 256 envs
+after 30 zero-action steps, see docs/reliability.md) and the task layer keeps a few float64 source rows and
 float32 observation rows per env. The estimate is checked against the memory the OS says is available.
 """
 

@@ -12,10 +12,9 @@ common step path:
 - pool overflow (contacts beyond ``naconmax``, constraint rows beyond ``njmax``: MuJoCo Warp then goes on with
   wrong physics) is read per world from ``d.overflow`` after every step by `overflow`; a warning is issued once.
 
-Pool sizes: MuJoCo Warp allocates contacts (``nconmax`` per world, pooled over worlds as ``naconmax``) and
-constraint rows (``njmax``, a hard cap per world) up front. `POOL_SIZES` holds per-task values picked from
-contact/constraint counts measured on the C engine with random actions (see the table's comment); override them
-with the constructor's ``nconmax``/``njmax``/``naconmax`` or the environment variables ``DEXTEACH_WARP_NCONMAX``,
+Pool sizes: MuJoCo Warp allocates contacts and constraint rows up front; the constructor takes a
+`dexteach.sim.pools.PoolSize` (each task declares its own, measured ones; default `DEFAULT_POOL`), overridden by
+its ``nconmax``/``njmax``/``naconmax`` arguments or the environment variables ``DEXTEACH_WARP_NCONMAX``,
 ``DEXTEACH_WARP_NJMAX`` and ``DEXTEACH_WARP_NACONMAX``.
 
 Model: the backend steps a copy of the task's model with ``mjDSBL_NATIVECCD`` set, which in MuJoCo Warp only
@@ -28,9 +27,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-import os
 import warnings
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -38,6 +35,7 @@ import torch
 
 from dexteach.errors import DexteachError
 from dexteach.sim.backend import OUTPUT_FIELDS, STATE_FIELDS
+from dexteach.sim.pools import DEFAULT_POOL, PoolSize
 
 try:  # optional extra: pip install 'dexteach[warp]'
     import mujoco_warp as mjw
@@ -51,56 +49,6 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
 wp.config.quiet = True
 if hasattr(wp, "LOG_WARNING"):
     wp.config.log_level = wp.LOG_WARNING
-
-
-@dataclass(frozen=True)
-class PoolSize:
-    """Contact and constraint pools of one task (per world; ``ncon_world`` floors the pooled contact buffer)."""
-
-    nconmax: int
-    """Contacts per world, pooled over worlds: ``naconmax = nconmax * num_envs`` (a world may use more)."""
-    njmax: int
-    """Constraint rows per world (hard cap)."""
-    ncon_world: int
-    """Most contacts one world may need; the pool is never smaller (matters for few worlds)."""
-
-
-#: Measured on the C engine (mujoco 4.0.1, forearm collision on, 64 envs x 300 control steps of uniform random
-#: actions, seed 0): peak mean contacts per world over the pool (C counts; MuJoCo Warp can make a few more, e.g.
-#: 3 instead of 1 for the forearm mesh on the table), the most contacts in one world, and the most constraint rows
-#: (nefc) in one world.
-#:
-#: | task            | pool mean/world (peak) | one world max | nefc p99 | nefc max |
-#: |-----------------|------------------------|---------------|----------|----------|
-#: | grasp_and_place | 37.3                   | 79            | 239      | 375      |
-#: | open_scissors   | 11.0                   | 35            | 123      | 202      |
-#: | close_door      | 2.9                    | 19            | 77       | 118      |
-#: | swing_cup       | 8.0                    | 17            | 91       | 116      |
-#:
-#: Margins: nconmax ~1.5-2.5x the pool peak (the pooled mean is smooth at thousands of worlds), ncon_world ~1.5x
-#: the single-world max, njmax ~1.3x the single-world nefc max (rounded up to 16). Re-check at 4k+ worlds on a GPU.
-POOL_SIZES: dict[str, PoolSize] = {
-    "grasp_and_place": PoolSize(nconmax=64, njmax=496, ncon_world=128),
-    "open_scissors": PoolSize(nconmax=24, njmax=272, ncon_world=56),
-    "close_door": PoolSize(nconmax=8, njmax=160, ncon_world=32),
-    "swing_cup": PoolSize(nconmax=16, njmax=160, ncon_world=32),
-}
-#: Unknown models (no task name): the notes' generic choice for the bimanual scene with random actions.
-DEFAULT_POOL = PoolSize(nconmax=24, njmax=192, ncon_world=48)
-
-
-def pool_size(task: str | None, num_envs: int, nconmax: int | None = None, njmax: int | None = None,
-              naconmax: int | None = None) -> tuple[int, int, int]:
-    """(nconmax, njmax, naconmax) for ``task``: explicit arguments, then environment variables, then the table."""
-    base = POOL_SIZES.get(task or "", DEFAULT_POOL)
-    env = os.environ.get
-    ncon = int(nconmax or env("DEXTEACH_WARP_NCONMAX") or base.nconmax)
-    nj = int(njmax or env("DEXTEACH_WARP_NJMAX") or base.njmax)
-    nacon = naconmax or env("DEXTEACH_WARP_NACONMAX")
-    if nacon is None:
-        floor = base.ncon_world if nconmax is None and not env("DEXTEACH_WARP_NCONMAX") else ncon
-        nacon = max(ncon * num_envs, floor)
-    return ncon, nj, int(nacon)
 
 
 def _devices(device: str | torch.device) -> tuple[torch.device, wp.Device]:
@@ -124,10 +72,10 @@ class WarpBackend:
     masked_resets = True
 
     def __init__(self, model: mujoco.MjModel, num_envs: int, *, device: str | torch.device = "cuda",
-                 task: str | None = None, nconmax: int | None = None, njmax: int | None = None,
+                 pool: PoolSize | None = None, nconmax: int | None = None, njmax: int | None = None,
                  naconmax: int | None = None, graph: bool | None = None, native_ccd: bool = False,
                  warn_every: int = 50) -> None:
-        """Upload ``model`` and allocate ``num_envs`` worlds with the task's pools.
+        """Upload ``model`` and allocate ``num_envs`` worlds with the pools ``pool`` (default `DEFAULT_POOL`).
 
         ``graph``: capture the step (default: on, on every device); ``native_ccd=True`` keeps MuJoCo Warp's
         default convex box-box collider; ``warn_every``: control steps between host checks for the overflow
@@ -137,8 +85,8 @@ class WarpBackend:
         self.num_envs = int(num_envs)
         self.device, self.wp_device = _devices(device)
         self.nthread = 1  # the physics runs in Warp kernels, not on a host thread pool (Warp's CPU device: 1 core)
-        self.task = task
-        self.nconmax, self.njmax, self.naconmax = pool_size(task, self.num_envs, nconmax, njmax, naconmax)
+        pool = pool or DEFAULT_POOL
+        self.nconmax, self.njmax, self.naconmax = pool.resolve(self.num_envs, nconmax, njmax, naconmax)
         self.graph = True if graph is None else bool(graph)
         self.warn_every = max(1, int(warn_every))
         mjm = copy.copy(model)
@@ -268,19 +216,6 @@ class WarpBackend:
             for f, v in saved.items():
                 self._views[f][keep] = v
 
-    def reset(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
-        """Model-default reset of ``ids`` (on device), then the given qpos/qvel, then derived fields for them."""
-        ids = torch.as_tensor(ids, device=self.device).long()
-        if ids.numel() == 0:
-            return
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[ids] = True
-        with self._scope():
-            mjw.reset_data(self._m, self._d, wp.from_torch(mask))
-        self._views["qpos"][ids] = qpos.to(self.device, self.dtype)
-        self._views["qvel"][ids] = qvel.to(self.device, self.dtype)
-        self._forward(ids)
-
     def reset_to_key(self, ids: torch.Tensor, key: int) -> None:
         """Keyframe reset of ``ids`` on the device (``key < 0``: model defaults), with derived fields for them."""
         ids = torch.as_tensor(ids, device=self.device).long()
@@ -346,13 +281,3 @@ class WarpBackend:
         nefc = wp.to_torch(self._d.nefc)
         return {"nacon": nacon, "naconmax": self.naconmax, "nefc_max": int(nefc.max()), "njmax": self.njmax,
                 "ncon_per_world": math.ceil(nacon / self.num_envs)}
-
-    def raw_step_ceiling(self, nstep: int) -> None:
-        """The bare physics call, for benchmarks."""
-        self.step(nstep)
-
-    def synchronize(self) -> None:
-        """Wait for queued device work (benchmarks)."""
-        if self._is_cuda:
-            torch.cuda.synchronize(self.device)
-        wp.synchronize_device(self.wp_device)

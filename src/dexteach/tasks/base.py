@@ -25,6 +25,7 @@ from dexteach.sim import rig
 from dexteach.sim.backend import Backend, CBackend
 from dexteach.sim.math import euler_xyz, quat_conj, quat_mul, relative_euler
 from dexteach.sim.memory import check_num_envs
+from dexteach.sim.pools import DEFAULT_POOL, PoolSize
 from dexteach.tasks import rewards as R
 from dexteach.tasks.config import TaskConfig
 from dexteach.tasks.observations import ObsPlan, ObsSlice
@@ -62,6 +63,7 @@ class BimanualTask(ABC):
     handle_sites: ClassVar[tuple[str, str]]
     reach_threshold: ClassVar[float] = 0.5  # eq. 20 distance (sum over 5 tips, i.e. 10 cm mean) for "reached"
     reward_range: tuple[float, float] = (0.0, 1.0)
+    warp_pool: ClassVar[PoolSize] = DEFAULT_POOL  # MuJoCo Warp contact/constraint pools; each task measures its own
     camera: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]] = (
         (-0.75, -0.55, 1.25), (0.2, 0.0, 0.62))  # overview camera: position, target
 
@@ -164,7 +166,7 @@ class BimanualTask(ABC):
                             current_sensors=self.cfg.current_sensors)
         from dexteach.sim.warp_backend import WarpBackend  # optional extra
 
-        return WarpBackend(self.model, self.num_envs, device=device, task=self.name)  # [warp] per-task pool sizes
+        return WarpBackend(self.model, self.num_envs, device=device, pool=self.warp_pool)
 
     def _sensor(self, name: str) -> np.ndarray:
         s = self.model.sensor(name)
@@ -191,8 +193,7 @@ class BimanualTask(ABC):
                 a_lo.append(a.ctrlrange[0])
                 a_hi.append(a.ctrlrange[1])
         dev = self.device
-        # [warp] the task layer computes in the backend's float dtype: float64 for C (unchanged), float32 for warp
-        self._dtype: torch.dtype = getattr(self.backend, "dtype", torch.float64)
+        self._dtype: torch.dtype = self.backend.dtype  # the task layer computes in it: float64 (C), float32 (warp)
         t = lambda x, dt=None: torch.as_tensor(np.asarray(x), dtype=dt or self._dtype, device=dev)  # noqa: E731
         self._act_ids = t(act_ids, torch.long)
         self._act_mid = t((np.asarray(a_lo) + a_hi) / 2)
@@ -251,7 +252,7 @@ class BimanualTask(ABC):
         self.action_dim = C.ACTION_DIM
         index, scale, offset = plan.finalize(self._sd_base + self.model.nsensordata)
         self._obs_index = torch.as_tensor(index, dtype=torch.long, device=dev)
-        self._obs_scale = torch.as_tensor(scale, dtype=self._dtype, device=dev)  # [warp] backend dtype
+        self._obs_scale = torch.as_tensor(scale, dtype=self._dtype, device=dev)
         self._obs_offset = torch.as_tensor(offset, dtype=self._dtype, device=dev)
         self._goal_pose_t = torch.as_tensor(self.goal_pose(), dtype=torch.float32, device=dev)
 
@@ -321,9 +322,9 @@ class BimanualTask(ABC):
         src = self._source()
         q = self._quantities(src)
         bad = self._unstable(src, time_before) | bad_action
-        # [warp] MuJoCo Warp pool overflow (contacts/constraint rows beyond its fixed pools: wrong physics) is
-        # handled like an instability (zero reward, truncated, reset); the C backend has no `overflow`
-        over = self.backend.overflow() if hasattr(self.backend, "overflow") else None
+        # a pool overflow (MuJoCo Warp: contacts/constraint rows beyond its fixed pools, wrong physics) is handled
+        # like an instability (zero reward, truncated, reset); the C engine never overflows (None)
+        over = self.backend.overflow()
         unstable = bad
         if over is not None:
             bad = bad | over
@@ -341,10 +342,10 @@ class BimanualTask(ABC):
             "nan_resets": unstable,
             "dist": q.dist.float(),
         }
-        if over is not None:  # [warp] (N,) bool per step; info["overflow"].sum() is the count
+        if over is not None:  # (N,) bool per step; info["overflow"].sum() is the count
             info["overflow"] = over
         done = terminated | truncated
-        if getattr(self.backend, "masked_resets", False):  # [warp] device-side resets, no host sync per step
+        if self.backend.masked_resets:  # device-side resets, no host sync per step
             return self._finish_masked(obs, reward, terminated, truncated, info, done)
         ids = done.nonzero().flatten()
         if ids.numel():
@@ -375,7 +376,7 @@ class BimanualTask(ABC):
     def _finish_masked(self, obs: torch.Tensor, reward: torch.Tensor, terminated: torch.Tensor,
                        truncated: torch.Tensor, info: dict[str, Any], done: torch.Tensor
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict[str, Any]]:
-        """[warp] The end of `_step` for backends with device-side masked resets (no ``nonzero`` host sync).
+        """The end of `_step` for backends with device-side masked resets (no ``nonzero`` host sync).
 
         Same values as the index path: finished envs get the start state, step 0, zero last actions and the start
         observation plus their noise; ``final_obs`` is the pre-reset observation.
@@ -476,7 +477,7 @@ class BimanualTask(ABC):
             euler = euler_xyz(quat)  # (n, 2, 3)
         parts = [src, torch.cat([euler, last], dim=-1).view(n, -1)]  # computed blocks in declaration order
         if self._goal is not None:
-            g = self._goal_pose_t.to(src.dtype).expand(n, 7)  # [warp] was .double(): src is the backend dtype
+            g = self._goal_pose_t.to(src.dtype).expand(n, 7)  # src is in the backend dtype
             parts += [g, quat_mul(q.obj_quat, quat_conj(g[:, 3:]))]
         row = torch.cat(parts, dim=1)
         obs = (row[:, self._obs_index] * self._obs_scale + self._obs_offset).float()

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from dexteach.sim import objects, rig
+from dexteach.sim.pools import PoolSize
 from dexteach.tasks import rewards as R
 from dexteach.tasks.base import BimanualTask, Quantities
 from dexteach.tasks.config import TaskConfig
@@ -41,6 +42,9 @@ class CloseDoor(BimanualTask):
     orientation_scale = 0.5
     object_body = "door"
     handle_sites = ("door_handle_right", "door_handle_left")
+    #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
+    #: 2.9 at its peak, one world at most 19 contacts, constraint rows (nefc) p99 77, max 118.
+    warp_pool = PoolSize(nconmax=8, njmax=160, ncon_world=32)
     camera = ((1.7, -1.3, 1.6), (0.3, 0.0, 0.55))
 
     @property

@@ -12,6 +12,7 @@ import mujoco
 import torch
 
 from dexteach.sim import objects, rig
+from dexteach.sim.pools import PoolSize
 from dexteach.tasks import rewards as R
 from dexteach.tasks.base import BimanualTask, Quantities
 from dexteach.tasks.observations import ObsPlan
@@ -26,6 +27,9 @@ class GraspAndPlace(BimanualTask):
     episode_length = 500
     object_body = "bucket"
     handle_sites = ("bucket_center", "cube_center")
+    #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
+    #: 37.3 at its peak, one world at most 79 contacts, constraint rows (nefc) p99 239, max 375.
+    warp_pool = PoolSize(nconmax=64, njmax=496, ncon_world=128)
 
     @property
     def reward_range(self) -> tuple[float, float]:  # type: ignore[override]

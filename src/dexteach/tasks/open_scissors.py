@@ -11,6 +11,7 @@ import mujoco
 import torch
 
 from dexteach.sim import objects, rig
+from dexteach.sim.pools import PoolSize
 from dexteach.tasks import rewards as R
 from dexteach.tasks.base import BimanualTask, Quantities
 
@@ -25,6 +26,9 @@ class OpenScissors(BimanualTask):
     episode_length = 150
     object_body = "scissors"
     handle_sites = ("scissors_handle_right", "scissors_handle_left")
+    #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
+    #: 11.0 at its peak, one world at most 35 contacts, constraint rows (nefc) p99 123, max 202.
+    warp_pool = PoolSize(nconmax=24, njmax=272, ncon_world=56)
     reward_range = (-1.5, 6.95)
 
     def build_scene(self, spec: mujoco.MjSpec) -> None:

@@ -17,6 +17,7 @@ import torch
 
 from dexteach.sim import objects, rig
 from dexteach.sim.math import quat_angle_to
+from dexteach.sim.pools import PoolSize
 from dexteach.tasks import rewards as R
 from dexteach.tasks.base import BimanualTask, Quantities
 from dexteach.tasks.config import TaskConfig
@@ -42,6 +43,9 @@ class SwingCup(BimanualTask):
     orientation_scale = 0.1
     object_body = "cup"
     handle_sites = ("cup_handle_right", "cup_handle_left")
+    #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
+    #: 8.0 at its peak, one world at most 17 contacts, constraint rows (nefc) p99 91, max 116.
+    warp_pool = PoolSize(nconmax=16, njmax=160, ncon_world=32)
     reward_range = (-3.0, 49.0)
     camera = ((-0.55, -0.45, 1.0), (0.1, 0.0, 0.66))
 
