@@ -209,9 +209,10 @@ def test_scene_matches_conftest(scene):
 
 def test_task_pool_sizes_reach_the_backend(warp_env):
     """The task's declared pools size the worlds (8 envs: the pooled buffer is nconmax * 8, above ncon_world)."""
-    p = warp_env.warp_pool
-    b = warp_env.backend
-    assert p == warp_env.__class__.warp_pool and p.nconmax * NUM_ENVS > p.ncon_world
+    from dexteach.sim.pools import DEFAULT_POOL
+
+    p, b = warp_env.warp_pool, warp_env.backend
+    assert p != DEFAULT_POOL and p.nconmax * NUM_ENVS > p.ncon_world
     assert (b.nconmax, b.njmax, b.naconmax) == (p.nconmax, p.njmax, p.nconmax * NUM_ENVS)
 
 
