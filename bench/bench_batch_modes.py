@@ -58,7 +58,7 @@ def main() -> None:
     inputs = []
     for _ in range(a.steps):  # record the engine inputs of a random-action rollout
         act = torch.rand(a.num_envs, 52, generator=g) * 2 - 1
-        env._apply(act)
+        env.apply_actions(act)
         inputs.append(env.backend.get_state())
         env.step(act)
     batches = {k: mujoco.batch.Batch(env.model, a.num_envs, nthread=env.backend.nthread, persistent=pers)

@@ -53,7 +53,7 @@ def bench_sim(task: str, num_envs: int, steps: int = 60, rounds: int = 5, seed: 
     # one untimed pass records the engine's input (state rows incl. controls) before every step
     inputs = []
     for a in acts:
-        env._apply(torch.as_tensor(a).clamp(-1, 1))
+        env.apply_actions(torch.as_tensor(a).clamp(-1, 1))
         inputs.append(env.backend.get_state())
         env.step(a)
     raw = mujoco.batch.Batch(env.model, num_envs, nthread=env.backend.nthread, persistent=True)

@@ -6,6 +6,7 @@ import torch
 
 import dexteach
 from dexteach.errors import DexteachError
+from dexteach.sim import constants as C
 
 TASKS = list(dexteach.TASKS)
 N = 4
@@ -123,13 +124,13 @@ def test_action_mapping_hits_joint_limits_and_wrench_scale():
     a[1, 6:26] = -1.0
     a[0, 0] = 1.0  # right hand base force +x
     a[1, 29] = -1.0  # left hand base torque -x
-    env._apply(a)
+    env.apply_actions(a)
     ctrl = env.backend.field("ctrl")
     rng = env.model.actuator_ctrlrange
-    ids = env._act_ids[:20].numpy()
+    ids = np.array([env.model.actuator(C.name("right", f"A_{j}")).id for j in C.ACTUATED])  # action dims 6:26
     assert np.allclose(ctrl[0, ids].numpy(), rng[ids, 1]) and np.allclose(ctrl[1, ids].numpy(), rng[ids, 0])
     xfrc = env.backend.field("xfrc_applied")
-    fr, fl = env._forearm_ids.tolist()
+    fr, fl = (env.model.body(C.name(h, "forearm")).id for h in C.HANDS)
     assert xfrc[0, fr, 0].item() == pytest.approx(1 / 60 * 0.5 * 1e5)  # 833 N, as the reference
     assert xfrc[1, fl, 3].item() == pytest.approx(-1 / 60 * 0.1 * 1e3)
 

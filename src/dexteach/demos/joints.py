@@ -4,8 +4,8 @@ Names and order come from `dexteach.sim.constants`; the ranges are read from the
 Gymnasium-Robotics hand model (``robot0:A_WRJ1`` ... ``robot0:A_THJ0``). The coupled distal joints
 FFJ0/MFJ0/RFJ0/LFJ0 have no actuator: the sim's tendons make them follow J1, so retargeters output J1 only.
 
-Per hand the action is 26-d: [0:3] base force, [3:6] base torque, [6:26] joint targets in [-1, 1] mapped
-linearly onto the ranges below; the right hand comes first (52-d in total).
+The 52-d action's layout and its unit <-> range map are `dexteach.sim.actions` (per hand, right first: base
+force, base torque, 20 joint targets in [-1, 1] mapped linearly onto the ranges below).
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import functools
 import numpy as np
 
 from dexteach.errors import DexteachError
-from dexteach.sim.constants import ACTUATED, SOURCE_PREFIX
+from dexteach.sim import actions as A
+from dexteach.sim.constants import ACTION_DIM, ACTUATED, BASE_DIMS, SOURCE_PREFIX
 
 SIM_JOINTS: tuple[str, ...] = ACTUATED
 JOINT_INDEX = {n: i for i, n in enumerate(SIM_JOINTS)}
@@ -37,21 +38,15 @@ def __getattr__(name: str) -> np.ndarray:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-BASE_DIMS = 6
-HAND_ACTION_DIM = BASE_DIMS + len(SIM_JOINTS)  # 26
-ACTION_DIM = 2 * HAND_ACTION_DIM  # 52
-
-
 def targets_to_unit(targets: np.ndarray) -> np.ndarray:
     """Joint targets in radians (..., 20) -> action values in [-1, 1] (linear map of each range, clipped)."""
-    lo, hi = _joint_ranges()[:, 0], _joint_ranges()[:, 1]
-    return np.clip(2.0 * (np.asarray(targets, float) - lo) / (hi - lo) - 1.0, -1.0, 1.0)
+    return A.ctrl_to_unit(targets, _joint_ranges()[:, 0], _joint_ranges()[:, 1])
 
 
 def unit_to_targets(u: np.ndarray) -> np.ndarray:
     """Inverse of `targets_to_unit`: [-1, 1] (..., 20) -> radians."""
-    lo, hi = _joint_ranges()[:, 0], _joint_ranges()[:, 1]
-    return lo + (np.clip(np.asarray(u, float), -1.0, 1.0) + 1.0) * 0.5 * (hi - lo)
+    mid, half = A.ctrl_mid_half(_joint_ranges()[:, 0], _joint_ranges()[:, 1])
+    return A.unit_to_ctrl(np.clip(np.asarray(u, float), -1.0, 1.0), mid, half)
 
 
 def compose_action(base: np.ndarray, targets: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from dexteach.demos.pd import BasePD, PDConfig
 from dexteach.demos.quat import quat_conj, quat_mul
 from dexteach.demos.retarget import Retargeter, make_retargeter
 from dexteach.errors import DexteachError
+
+if TYPE_CHECKING:
+    from dexteach.tasks.base import BimanualTask
 
 RATE_HZ = 60.0
 #: Our tracking frame -> sim world: the teacher stands at +x looking towards -x (a half turn about z), so the
@@ -48,7 +51,7 @@ class StateCodec:
     then last_actions (52), episode_step, global_step and, when the task has noise, its held obs/action noise.
     """
 
-    def __init__(self, task):
+    def __init__(self, task: BimanualTask):
         phys = task.backend.get_state()
         self.fields = [(k, v.shape[1:]) for k, v in phys.items()]
         self.noise = task.cfg.noise_on("obs") or task.cfg.noise_on("action")
@@ -77,14 +80,15 @@ class StateCodec:
             raise DexteachError(f"saved state has {vec.size} values, this task's state has {self.size}")
         return vec
 
-    def flatten(self, task, env: int = 0) -> np.ndarray:
+    def flatten(self, task: BimanualTask, env: int = 0) -> np.ndarray:
         """(S,) float64 state of env ``env``."""
         phys = task.backend.get_state()
         parts = [np.asarray(phys[k][env], np.float64).ravel() for k, _ in self.fields]
         parts += [task.last_actions[env].double().cpu().numpy(),
                   np.array([float(task.episode_step[env]), float(task.global_step)])]
         if self.noise:
-            parts += [task._obs_noise[env].double().cpu().numpy(), task._act_noise[env].double().cpu().numpy()]
+            obs_noise, act_noise = task.held_noise()
+            parts += [obs_noise[env].double().cpu().numpy(), act_noise[env].double().cpu().numpy()]
         return np.concatenate(parts)
 
     def unflatten(self, vec: np.ndarray) -> dict[str, Any]:
@@ -107,7 +111,7 @@ class StateCodec:
             out["act_noise"] = vec[i + self.obs_dim:i + self.obs_dim + self.action_dim].copy()
         return out
 
-    def restore(self, task, vec: np.ndarray, obs: np.ndarray | None = None) -> None:
+    def restore(self, task: BimanualTask, vec: np.ndarray, obs: np.ndarray | None = None) -> None:
         """Write a flat state back into a 1-env task (through `BimanualTask.set_state`); the RNG is kept.
 
         ``obs``: the observation recorded with that state (its force entries come from the step that led there,
@@ -120,31 +124,32 @@ class StateCodec:
         s = self.unflatten(vec)
         f32 = lambda a: torch.as_tensor(a, dtype=torch.float32).view(1, -1)  # noqa: E731
         extra = {} if obs is None else {"obs": f32(obs)}
+        obs_noise, act_noise = (f32(s["obs_noise"]), f32(s["act_noise"])) if self.noise else task.held_noise()
         task.set_state({**extra,
             "physics": s["physics"],
             "episode_step": torch.tensor([s["episode_step"]], dtype=torch.long),
             "global_step": s["global_step"],
             "last_actions": f32(s["last_actions"]),
-            "obs_noise": f32(s["obs_noise"]) if self.noise else task._obs_noise,
-            "act_noise": f32(s["act_noise"]) if self.noise else task._act_noise,
-            "rng": task._gen.get_state(),
+            "obs_noise": obs_noise,
+            "act_noise": act_noise,
+            "rng": task.rng_state(),
         })
 
 
-def pd_for_task(task, derivative_loop_gain: float = 0.5, rate_hz: float = RATE_HZ) -> PDConfig:
+def pd_for_task(task: BimanualTask, derivative_loop_gain: float = 0.5, rate_hz: float = RATE_HZ) -> PDConfig:
     """Table A.2 gains with saturation scales matched to ``task``'s base force / torque scaling.
 
     The hand bases are heavily damped, so within one 60 Hz step a base reaches its terminal velocity
     ``G * a`` (G = unit force / linear damping, and likewise for rotation). The derivative term then feeds the
     base velocity straight back with loop gain ``Kd * G / scale``; above 1 the loop oscillates bang-bang (what
-    the fixed default scale of 100 does here). We pick ``scale = Kd * G / derivative_loop_gain``.
+    the fixed default scale of 100 does here). We pick ``scale = Kd * G / derivative_loop_gain``. The unit
+    force and torque are the task's own (`BimanualTask.force_scale`, ``torque_scale``), the damping the rig's.
     """
-    from dexteach.sim.rig import base_dynamics
-    from dexteach.tasks.base import DT_REFERENCE
+    from dexteach.sim.rig import BASE_DAMPING, base_dynamics
 
     dyn, c = base_dynamics(), PDConfig(rate_hz=rate_hz)
-    g_pos = DT_REFERENCE * task.transition_scale * 1e5 / (100.0 * dyn.mass)  # m/s per unit action
-    g_rot = DT_REFERENCE * task.orientation_scale * 1e3 / (100.0 * dyn.rot_inertia)  # rad/s per unit action
+    g_pos = task.force_scale / (BASE_DAMPING * dyn.mass)  # m/s per unit action
+    g_rot = task.torque_scale / (BASE_DAMPING * dyn.rot_inertia)  # rad/s per unit action
     c.pos_scale = c.kd_pos * g_pos / derivative_loop_gain
     c.rot_scale = c.kd_rot * g_rot / derivative_loop_gain
     return c
@@ -166,7 +171,7 @@ class StartState:
 class SceneView:
     """Read-only access to env 0's sensors (world frame), for the PD and for closed-loop synthetic teachers."""
 
-    def __init__(self, task):
+    def __init__(self, task: BimanualTask):
         from dexteach.sim import constants as C
 
         self.task, self.C = task, C
@@ -261,7 +266,7 @@ class StepResult:
 class Recorder:
     """Records one episode at a time from a 1-env task; see the module docstring."""
 
-    def __init__(self, task, retargeter: Retargeter | str = "thesis", pd: PDConfig | None = None,
+    def __init__(self, task: BimanualTask, retargeter: Retargeter | str = "thesis", pd: PDConfig | None = None,
                  calibration_rot: np.ndarray | None = None, max_steps: int | None = None):
         if task.num_envs != 1:
             raise DexteachError(f"recording needs a 1-env task, got {task.num_envs} envs")
@@ -414,7 +419,7 @@ def record_episode(recorder: Recorder, frames: FrameFn, *, seed: int | None = No
     return recorder.finish(seed=seed, teacher=teacher, source=source)
 
 
-def make_dataset(task, episodes: list[Episode], retargeter: Retargeter, env_overrides: dict | None = None,
+def make_dataset(task: BimanualTask, episodes: list[Episode], retargeter: Retargeter, env_overrides: dict | None = None,
                  extra_config: dict | None = None) -> DemoDataset:
     """Wrap episodes with the metadata every demo file carries.
 
@@ -429,14 +434,14 @@ def make_dataset(task, episodes: list[Episode], retargeter: Retargeter, env_over
                        task_config=task_config_dict(task))
 
 
-def task_config_dict(task) -> dict:
+def task_config_dict(task: BimanualTask) -> dict:
     """``dataclasses.asdict`` of a task's configuration (JSON-able: tuples become lists in the file)."""
     import dataclasses
 
     return dataclasses.asdict(task.cfg)
 
 
-def record_policy_episode(task, policy: Callable[[Any], Any], action_noise: float = 0.0, seed: int = 0,
+def record_policy_episode(task: BimanualTask, policy: Callable[[Any], Any], action_noise: float = 0.0, seed: int = 0,
                           max_steps: int | None = None, teacher: str = "expert") -> Episode:
     """One demo from a policy (``policy(obs (1, D) tensor) -> (1, 52)``), optionally with action noise.
 

@@ -13,12 +13,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from dexteach.demos.dataset import DemoDataset
 from dexteach.demos.record import StateCodec
 from dexteach.errors import DexteachError, check_choice
+
+if TYPE_CHECKING:
+    from dexteach.tasks.base import BimanualTask
 
 
 @dataclass
@@ -42,7 +46,7 @@ class ReplayReport:
         return float(v.max()) if v.size else 0.0
 
 
-def task_for(dataset: DemoDataset, seed: int | None = None):
+def task_for(dataset: DemoDataset, seed: int | None = None) -> BimanualTask:
     """A 1-env task built like the one the dataset was recorded in."""
     from dexteach.tasks import TASKS, make_vec
 
@@ -57,7 +61,7 @@ def task_for(dataset: DemoDataset, seed: int | None = None):
 
 
 def replay_episode(dataset: DemoDataset, index: int = 0, mode: str = "states", raw: bool = False,
-                   video: str | os.PathLike | None = None, task=None) -> ReplayReport:
+                   video: str | os.PathLike | None = None, task: BimanualTask | None = None) -> ReplayReport:
     """Replay episode ``index`` (see the module docstring); ``raw``: open-loop replay of ``actions_raw``."""
     import torch
 

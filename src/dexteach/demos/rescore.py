@@ -25,7 +25,7 @@ import torch
 from dexteach.demos.dataset import DemoDataset
 from dexteach.demos.record import StateCodec
 from dexteach.errors import DexteachError
-from dexteach.tasks import PRESETS, TASKS, build_config
+from dexteach.tasks import PRESETS, TASKS, BimanualTask, build_config
 from dexteach.tasks.config import TaskConfig
 
 #: Config fields that change only what is computed from a state (or the run's randomisation), never the physics.
@@ -133,7 +133,7 @@ def _decode(codec: StateCodec, rows: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _rescore_episode(task, codec: StateCodec, ep, index: int, where: str):
+def _rescore_episode(task: BimanualTask, codec: StateCodec, ep, index: int, where: str):
     t_len, n = ep.num_steps, task.num_envs
     states = np.asarray(ep.states, np.float64)
     if states.ndim != 2 or states.shape[1] == 0:

@@ -12,10 +12,14 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 from dexteach.demos.episode import Episode
 from dexteach.demos.record import Recorder, StepResult, record_episode, sampler_frames
 from dexteach.demos.retarget import Retargeter
+
+if TYPE_CHECKING:
+    from dexteach.tasks.base import BimanualTask
 
 KEYS = {"s": "start", "e": "stop", "d": "discard", "n": "next", "q": "quit"}
 HELP = "keys: [s] start  [e] stop  [d] discard  [n] next subtask  [q] quit"
@@ -79,7 +83,7 @@ def ask_success(default: bool, keys: KeyReader) -> bool:
 class _Viewer:
     """Optional live MuJoCo viewer mirroring env 0 (only with a display; never in tests)."""
 
-    def __init__(self, task, enabled: bool):
+    def __init__(self, task: BimanualTask, enabled: bool):
         self.handle = None
         if not enabled or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             return
@@ -119,7 +123,7 @@ class SessionConfig:
     hold_steps: int = 15  # with a subtask: steps recorded after its predicate first holds
 
 
-def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig, teacher: str = "",
+def record_session(task: BimanualTask, sampler, retargeter: Retargeter, session: SessionConfig, teacher: str = "",
                    log=print, on_episode: Callable[[Episode], None] | None = None,
                    start_states: list | None = None, subtask: int | None = None) -> list[Episode]:
     """Record up to ``session.episodes`` episodes from a live sampler with keys, prompt and viewer.
@@ -155,7 +159,7 @@ def record_session(task, sampler, retargeter: Retargeter, session: SessionConfig
                     return cmd if cmd in ("stop", "discard", "next") else None
 
                 start = start_states[len(episodes) % len(start_states)] if start_states else None
-                ep = record_episode(rec, frames, seed=task._seed, teacher=teacher, source=sampler.source.name,
+                ep = record_episode(rec, frames, seed=task.noise_seed, teacher=teacher, source=sampler.source.name,
                                     realtime=session.realtime, max_steps=session.max_steps, on_step=on_step,
                                     start_state=start, subtask=subtask,
                                     hold_steps=session.hold_steps if subtask is not None else None)

@@ -25,6 +25,7 @@ from dexteach.sim.assets import load_hand_spec
 MOUNT = C.SOURCE_PREFIX + "hand mount"
 FOREARM = C.SOURCE_PREFIX + "forearm"
 COLLISION_BITS = {"world": 1, "right": 2, "left": 4}
+BASE_DAMPING = 100.0  # 1/s, linear and angular: Isaac Gym's damped free actor (the base PD is tuned to it)
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,8 @@ def add_camera(spec: mujoco.MjSpec, name: str, pos: tuple[float, float, float],
     spec.worldbody.add_camera(name=name, pos=list(pos), xyaxes=[*right, *up])
 
 
-def add_hand(spec: mujoco.MjSpec, hand: str, placement: HandPlacement, *, linear_damping: float = 100.0,
-             angular_damping: float = 100.0, forearm_collision: bool = True) -> None:
+def add_hand(spec: mujoco.MjSpec, hand: str, placement: HandPlacement, *, linear_damping: float = BASE_DAMPING,
+             angular_damping: float = BASE_DAMPING, forearm_collision: bool = True) -> None:
     """Attach one hand (``"right"`` or ``"left"``) at ``placement`` with its base joints, sites and sensors."""
     dyn = base_dynamics()
     rot = np.zeros(9)

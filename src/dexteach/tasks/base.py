@@ -2,8 +2,8 @@
 
 A task module declares its scene (objects, hand placements), its named quantities, reward terms, failure and
 success predicates and its subtasks; this base owns everything shared: composing and compiling the scene,
-resolving names to indices once, mapping the 52-d action onto the rig (world-frame base wrench + joint
-targets), the observation gather plan, Table I noise, auto-reset, NaN handling and state round trips.
+resolving names to indices once, applying the 52-d action (`dexteach.sim.actions`: world-frame base wrench +
+joint targets), the observation gather plan, Table I noise, auto-reset, NaN handling and state round trips.
 
 All per-step work is batched torch over (num_envs, ...) tensors; the physics engine is behind a `Backend`.
 """
@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from dexteach.errors import DexteachError
+from dexteach.sim import actions as A
 from dexteach.sim import constants as C
 from dexteach.sim import rig
 from dexteach.sim.backend import Backend, CBackend
@@ -29,8 +30,6 @@ from dexteach.tasks import rewards as R
 from dexteach.tasks.config import TaskConfig
 from dexteach.tasks.observations import ObsPlan, ObsSlice
 from dexteach.threads import single_thread
-
-DT_REFERENCE = 1.0 / 60.0  # the reference scales base forces by its sim dt (1/60 s)
 
 
 @dataclass
@@ -56,8 +55,8 @@ class BimanualTask(ABC):
     config_type: ClassVar[type[TaskConfig]] = TaskConfig
     subtasks: ClassVar[tuple[str, ...]] = ("reach", "manipulation")
     episode_length: ClassVar[int]
-    transition_scale: ClassVar[float] = 0.5
-    orientation_scale: ClassVar[float] = 0.1
+    transition_scale: ClassVar[float] = 0.5  # the reference's base force factor (see `force_scale`)
+    orientation_scale: ClassVar[float] = 0.1  # ... and base torque factor (see `torque_scale`)
     object_body: ClassVar[str]
     handle_sites: ClassVar[tuple[str, str]]
     reach_threshold: ClassVar[float] = 0.5  # eq. 20 distance (sum over 5 tips, i.e. 10 cm mean) for "reached"
@@ -195,13 +194,10 @@ class BimanualTask(ABC):
         self._dtype: torch.dtype = getattr(self.backend, "dtype", torch.float64)
         t = lambda x, dt=None: torch.as_tensor(np.asarray(x), dtype=dt or self._dtype, device=dev)  # noqa: E731
         self._act_ids = t(act_ids, torch.long)
-        self._act_mid = t((np.asarray(a_lo) + a_hi) / 2)
-        self._act_half = t((np.asarray(a_hi) - a_lo) / 2)
-        self._joint_cols = t([h * C.HAND_ACTION_DIMS + C.BASE_DIMS + i for h in range(2)
-                              for i in range(len(C.ACTUATED))], torch.long)
+        mid, half = A.ctrl_mid_half(a_lo, a_hi)
+        self._act_mid, self._act_half = t(mid), t(half)
+        self._joint_cols = t(A.joint_columns(), torch.long)
         self._forearm_ids = t([m.body(C.name(h, "forearm")).id for h in C.HANDS], torch.long)
-        self._force_scale = DT_REFERENCE * self.transition_scale * 1e5
-        self._torque_scale = DT_REFERENCE * self.orientation_scale * 1e3
         self._tip_idx = t(np.stack([np.stack([self._sensor(C.name(h, f"fingertip_{f}_pos")) for f in C.FINGERS])
                                     for h in C.HANDS]), torch.long)  # (2, 5, 3)
         self._handle_idx = t(np.stack([self._sensor(f"{s}_pos") for s in self.handle_sites]), torch.long)
@@ -312,7 +308,7 @@ class BimanualTask(ABC):
         if self._noise_on["action"]:
             a = (a + self._act_noise + self._white("action")).clamp(-1.0, 1.0)
         self._draw_obs_white()
-        self._apply(a)
+        self.apply_actions(a)
         time_before = self.backend.field("time").clone()
         self.backend.step(self.substeps)
         self.global_step += 1
@@ -432,14 +428,43 @@ class BimanualTask(ABC):
         with single_thread():
             return self._quantities(self._source())
 
-    # ---- internals ----------------------------------------------------------------------------------------
-    def _apply(self, a: torch.Tensor) -> None:
+    # ---- the action map and one env's noise state (public: the demo recorder and the benches use them) -------
+    @property
+    def force_scale(self) -> float:
+        """Base force in N per unit action (`dexteach.sim.actions.force_scale` of ``transition_scale``)."""
+        return A.force_scale(self.transition_scale)
+
+    @property
+    def torque_scale(self) -> float:
+        """Base torque in N m per unit action (`dexteach.sim.actions.torque_scale` of ``orientation_scale``)."""
+        return A.torque_scale(self.orientation_scale)
+
+    def apply_actions(self, a: torch.Tensor) -> None:
+        """Write actions (N, 52) in [-1, 1] into the engine's controls and base wrenches, without stepping.
+
+        `step` does this after its checks and action noise; a bench uses it to record the engine's input.
+        """
         b = self.backend
         ctrl = b.field("ctrl")
-        ctrl[:, self._act_ids] = self._act_mid + self._act_half * a[:, self._joint_cols].to(self._dtype)
+        ctrl[:, self._act_ids] = A.unit_to_ctrl(a[:, self._joint_cols].to(self._dtype), self._act_mid, self._act_half)
         base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].to(self._dtype)  # [warp] was .double()
-        wrench = torch.cat([base[..., :3] * self._force_scale, base[..., 3:] * self._torque_scale], dim=-1)
+        wrench = torch.cat([base[..., A.FORCE] * self.force_scale, base[..., A.TORQUE] * self.torque_scale], dim=-1)
         b.field("xfrc_applied")[:, self._forearm_ids] = wrench
+
+    @property
+    def noise_seed(self) -> int:
+        """The seed the noise generator was last seeded with (at construction or by `seed`)."""
+        return self._seed
+
+    def held_noise(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Copies of the held observation and action noise, (N, obs_dim) and (N, 52) (zeros where it is off)."""
+        return self._obs_noise.clone(), self._act_noise.clone()
+
+    def rng_state(self) -> torch.Tensor:
+        """The noise generator's state, as `get_state` stores it under ``"rng"``."""
+        return self._gen.get_state()
+
+    # ---- internals ----------------------------------------------------------------------------------------
 
     def _source(self) -> torch.Tensor:
         b = self.backend
