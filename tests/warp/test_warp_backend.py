@@ -24,6 +24,7 @@ import torch
 
 pytest.importorskip("mujoco_warp")
 
+from dexteach.sim import constants as C  # noqa: E402
 from dexteach.sim.backend import OUTPUT_FIELDS, STATE_FIELDS  # noqa: E402
 
 FORCE_BLOCKS = ("joint_force", "fingertip_force_torque")
@@ -91,6 +92,7 @@ def test_contact_free_multistep_is_tight(contact_free, c_env):
     cb, wb, _ = contact_free
     start = {k: v[: cb.num_envs] for k, v in c_env.backend.get_state().items()}
     gen = torch.Generator().manual_seed(7)
+    forearms = [c_env.model.body(C.name(h, "forearm")).id for h in C.HANDS]
     for b in (cb, wb):
         b.set_state(start)
     for _ in range(5):  # 5 control steps = 10 physics steps
@@ -98,7 +100,7 @@ def test_contact_free_multistep_is_tight(contact_free, c_env):
         wrench = (torch.rand(cb.num_envs, 2, 6, generator=gen) - 0.5).float() * 2.0
         for b in (cb, wb):
             b.field("ctrl")[:] = ctrl.to(b.field("ctrl").dtype)
-            b.field("xfrc_applied")[:, c_env._forearm_ids] = wrench.to(b.field("ctrl").dtype)
+            b.field("xfrc_applied")[:, forearms] = wrench.to(b.field("ctrl").dtype)
             b.step(2)
     err = _per_world(wb.field("qpos"), cb.field("qpos"))
     assert float(err.max()) < 2e-5 and float(err.median()) < 1e-5, err
