@@ -448,7 +448,7 @@ class BimanualTask(ABC):
         b = self.backend
         ctrl = b.field("ctrl")
         ctrl[:, self._act_ids] = A.unit_to_ctrl(a[:, self._joint_cols].to(self._dtype), self._act_mid, self._act_half)
-        base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].to(self._dtype)  # [warp] was .double()
+        base = a.view(-1, 2, C.HAND_ACTION_DIMS)[:, :, : C.BASE_DIMS].to(self._dtype)  # in the backend's dtype
         wrench = torch.cat([base[..., A.FORCE] * self.force_scale, base[..., A.TORQUE] * self.torque_scale], dim=-1)
         b.field("xfrc_applied")[:, self._forearm_ids] = wrench
 
