@@ -28,6 +28,7 @@ import torch
 
 from dexteach.cli import main
 from dexteach.demos.dataset import DemoDataset, save_demos
+from dexteach.demos.source import load_teacher_file
 from dexteach.rl import ArrayDemos, ToyVecEnv, Trainer, save_npz, small, toy_demos
 from dexteach.rl.control import COMMAND_NAMES, process_start_time
 
@@ -102,7 +103,7 @@ def try_trainer(make_entry) -> tuple[str, str]:
         cfg.method, cfg.num_envs, cfg.torch_threads, cfg.ppo.num_steps = "ppo", 4, 1, 8
         cfg.log.progress = cfg.log.tensorboard = False
         cfg.log.poll_seconds = 0.01
-        tr = Trainer(cfg, ToyVecEnv(4, max_episode_steps=20), run_dir=run)
+        tr = Trainer(cfg, ToyVecEnv(4, max_episode_steps=20), run_dir=run, load_demos=load_teacher_file)
         box: dict[str, BaseException] = {}
 
         def target():

@@ -1,5 +1,9 @@
 """The batched-environment contract every learner and recorder in dexteach relies on.
 
+`dexteach.rl` sees an env only through it (`Trainer`, the schedule, the waiting states); the four tasks
+(``dexteach.make_vec``) and `dexteach.rl.toy.ToyVecEnv` implement it. It lives outside ``rl/`` and ``tasks/``
+so that neither imports the other.
+
 All tensors live on ``env.device`` and have a leading ``num_envs`` dimension. Finished envs are reset
 automatically inside ``step``; the observation they had *before* the reset is in ``info["final_obs"]`` so a
 learner can bootstrap timeouts with V(s_{t+1}).
@@ -26,6 +30,10 @@ class VecEnv(Protocol):
     - ``subtask_done`` (N,) bool: per env, whether the first subtask ("reach") is complete;
     - ``reward_terms`` dict name -> (N,) float32, the named terms whose weighted sum is ``reward``;
     - ``nan_resets`` (N,) bool: envs reset because their physics state became non-finite.
+
+    The learner reads ``final_obs``, ``success`` and ``reward_terms``. ``get_state`` / ``set_state`` make a
+    resume exact (an env whose ``get_state`` raises ``NotImplementedError`` is reset on resume instead).
+    Optional: a dataclass ``cfg`` (the task config), saved with the states a waiting run shows its teacher.
     """
 
     num_envs: int

@@ -16,6 +16,7 @@ import pytest
 
 from dexteach.cli import main
 from dexteach.demos.dataset import DemoDataset, save_demos
+from dexteach.demos.source import load_teacher_file
 from dexteach.rl import ToyVecEnv, Trainer, save_npz, toy_demos
 from dexteach.rl.demos import ArrayDemos
 
@@ -41,7 +42,8 @@ def _trainer(cfg_factory, run_dir, **kw):
     cfg = cfg_factory("ibc-rl", num_envs=4)
     cfg.curriculum.thresholds = (1e9,)
     env = ToyVecEnv(4, max_episode_steps=20)
-    return Trainer(cfg, env, demos=toy_demos(2, max_episode_steps=20), run_dir=run_dir, **kw)
+    return Trainer(cfg, env, demos=toy_demos(2, max_episode_steps=20), run_dir=run_dir, load_demos=load_teacher_file,
+                   **kw)
 
 
 def _train_guarded(tr, iterations, run_dir):
@@ -297,13 +299,13 @@ def sim_demos(tmp_path_factory):
 
 def test_simulator_add_demos_path(cfg_factory, tmp_path, sim_demos):
     from dexteach import make_vec
-    from dexteach.rl import load_demo_source
+    from dexteach.demos.source import load_demo_source
 
     run, folder = tmp_path / "run", tmp_path / "run" / "commands"
     cfg = cfg_factory("ibc-rl", num_envs=2)
     demos = load_demo_source(sim_demos / "open_scissors.h5").filtered(cfg.filter)  # as `train` prepares them
     cfg.task, cfg.bc.epochs, cfg.bc.replay_epochs, cfg.ppo.num_steps = "open_scissors", 1, 1, 8
-    tr = Trainer(cfg, make_vec("open_scissors", 2, seed=0), demos=demos, run_dir=run)
+    tr = Trainer(cfg, make_vec("open_scissors", 2, seed=0), demos=demos, run_dir=run, load_demos=load_teacher_file)
     for i, name in enumerate(["close_door.h5", "toy_dims.npz", "open_scissors.h5"]):
         _raw(folder, f"{i}-a.json", _add(sim_demos / name))
     _train_guarded(tr, 1, run)

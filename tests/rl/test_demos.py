@@ -3,8 +3,9 @@ import json
 import numpy as np
 import pytest
 
+from dexteach.demos.source import load_demo_source
 from dexteach.errors import DexteachError
-from dexteach.rl import ToyVecEnv, Trainer, load_demo_source, save_npz, toy_demos
+from dexteach.rl import ToyVecEnv, Trainer, save_npz, toy_demos
 from dexteach.rl.demos import ArrayDemos, ConcatDemos, human_return
 
 

@@ -4,6 +4,7 @@ import time
 
 import torch
 
+from dexteach.demos.source import load_teacher_file
 from dexteach.rl import ToyVecEnv, Trainer, save_npz, send_command, toy_demos
 
 
@@ -104,7 +105,7 @@ def test_missing_demos_waits_for_continue(cfg_factory, tmp_path):
 def test_missing_demos_add_demos_file_unblocks(cfg_factory, tmp_path):
     save_npz(tmp_path / "d.npz", toy_demos(3))
     run = tmp_path / "run"
-    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=run)
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=run, load_demos=load_teacher_file)
     _send_when_live(run, "add-demos", str(tmp_path / "d.npz"))
     tr.train(1)
     kinds = [e["event"] for e in _all_events(run)]
@@ -156,7 +157,8 @@ def _send_when_live(run_dir, cmd, arg=None):
 def test_added_demos_relog_the_thresholds(cfg_factory, tmp_path):
     """r_thre^i depends on the demos (eq 14): after add-demos the new values are logged, so a reader stays right."""
     save_npz(tmp_path / "more.npz", toy_demos(3, max_episode_steps=50))
-    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), demos=toy_demos(1, max_episode_steps=50))
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), demos=toy_demos(1, max_episode_steps=50),
+                 load_demos=load_teacher_file)
     first = [e for e in tr.iterate()["events"] if e["event"] == "thresholds"]
     tr.send("add-demos", str(tmp_path / "more.npz"))
     events = tr.iterate()["events"]

@@ -254,18 +254,12 @@ class SynthCmd:
 
 
 def _load_policy(run_dir: Path, task_name: str, task):
-    from dexteach.commands.train import _load_run
-    from dexteach.rl.actor_critic import ActorCritic
-    from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
+    from dexteach.rl.run import actor, load_policy, load_run
 
-    cfg, _ = _load_run(run_dir)
+    cfg, _ = load_run(run_dir)
     if cfg.task != task_name:
         raise DexteachError(f"{run_dir} trained task {cfg.task!r}, not {task_name!r}")
-    if not (run_dir / CHECKPOINT).is_file():
-        raise DexteachError(f"no checkpoint in {run_dir}")
-    policy = ActorCritic(task.obs_dim, task.action_dim, cfg.policy, cfg.ppo.squared_std)
-    load_policy_weights(policy, load_checkpoint(run_dir / CHECKPOINT)["ppo"]["policy"], run_dir / CHECKPOINT)
-    return lambda obs: policy.mean(obs).clamp(-1, 1)
+    return actor(load_policy(run_dir, cfg, task.obs_dim, task.action_dim)[0])
 
 
 @dataclass

@@ -58,7 +58,7 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
 
 def load_run_demos(spec: str, cfg: Any, where: str) -> tuple[Any, dict[str, Any]]:
     """Load ``spec`` (``PATH`` or ``PATH:0,2,5``) and `prepare_run_demos` them."""
-    from dexteach.rl.demos import load_demo_source
+    from dexteach.demos.source import load_demo_source
 
     return prepare_run_demos(load_demo_source(spec), spec, cfg, where)
 
@@ -99,38 +99,11 @@ def prepare_run_demos(demos: Any, spec: str, cfg: Any, where: str) -> tuple[Any,
     return demos, info
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text())
-    except UnicodeDecodeError:
-        raise DexteachError(f"{path}: not a text file") from None
-    except json.JSONDecodeError as exc:
-        raise DexteachError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
-
-
 def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
-    """The run's TrainConfig and run.json, each checked: one line naming the file for anything wrong."""
-    from dexteach.rl.config import TrainConfig, from_dict
+    """`dexteach.rl.run.load_run` (imported on use: the CLI starts without torch)."""
+    from dexteach.rl.run import load_run
 
-    cfg_path, run_path = run_dir / "config.json", run_dir / "run.json"
-    if not cfg_path.is_file() or not run_path.is_file():
-        raise DexteachError(f"{run_dir} is not a run dir (config.json / run.json missing)")
-    data = _read_json(cfg_path)
-    try:  # from_dict validates every value against its field's type and bounds (rl.config.validate)
-        cfg = from_dict(TrainConfig, data)
-    except DexteachError as exc:
-        raise DexteachError(f"{cfg_path}: {exc}") from None
-    except (TypeError, ValueError, KeyError) as exc:
-        raise DexteachError(f"{cfg_path}: {exc}") from None
-    run = _read_json(run_path)
-    if not isinstance(run, dict):
-        raise DexteachError(f"{run_path}: expected a JSON object, got {type(run).__name__}")
-    if not isinstance(run.get("task"), str) or run["task"] != cfg.task:
-        raise DexteachError(f"{run_path}: task {run.get('task')!r} does not match config.json's {cfg.task!r}")
-    for key in ("demos", "replay_demos"):
-        if not isinstance(run.get(key), str | None):
-            raise DexteachError(f"{run_path}: {key} must be a path or null, got {json.dumps(run[key])[:60]}")
-    return cfg, run
+    return load_run(run_dir)
 
 
 @dataclass
@@ -248,6 +221,7 @@ class TrainCmd:
 
     def run(self) -> int:
         """Build env, demos and trainer; train; return 0."""
+        from dexteach.demos.source import load_teacher_file
         from dexteach.rl.runio import CHECKPOINT, atomic_write_text, clear_run_dir, load_checkpoint
         from dexteach.rl.trainer import Trainer
 
@@ -268,7 +242,7 @@ class TrainCmd:
                     loaded[key] = load_run_demos(run[key], cfg, f"--{key.replace('_', '-')} {run[key]}")
         demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
         env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
-        trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out,
+        trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out, load_demos=load_teacher_file,
                           prepare_demos=lambda d, spec: prepare_run_demos(d, spec, cfg, f"add-demos {spec}")[0])
         if state is not None:
             trainer.restore(state, out / CHECKPOINT)
@@ -334,15 +308,10 @@ class EvalCmd:
 
     def run(self) -> int:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
-        import torch
+        from dexteach.rl.run import actor, checkpoint_of, evaluate, load_policy, load_run
 
-        from dexteach.rl.actor_critic import ActorCritic
-        from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
-
-        cfg, _ = _load_run(self.run_dir)
-        if not (self.run_dir / CHECKPOINT).is_file():
-            raise DexteachError(f"no checkpoint in {self.run_dir}")
-        ckpt = load_checkpoint(self.run_dir / CHECKPOINT)
+        cfg, _ = load_run(self.run_dir)
+        checkpoint_of(self.run_dir)  # before the env is built
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
         device = self.device or cfg.device
@@ -353,38 +322,17 @@ class EvalCmd:
             device=device,
             **cfg.env_kwargs,
         )
-        policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
-        load_policy_weights(policy, ckpt["ppo"]["policy"], self.run_dir / CHECKPOINT)
-
-        def act(o: torch.Tensor) -> torch.Tensor:
-            return (policy.mean(o) if self.deterministic else policy.act(o)[0]).clamp(-1, 1)
-
-        rets, lens, succ = [], [], []
-        ep_ret = torch.zeros(env.num_envs, device=device)
-        ep_len = torch.zeros(env.num_envs, device=device)
-        obs = env.reset()
-        with torch.inference_mode():
-            for _ in range(100 * env.max_episode_steps):
-                obs, rew, term, trunc, info = env.step(act(obs))
-                ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
-                if bool(done.any()):
-                    rets += ep_ret[done].tolist()
-                    lens += ep_len[done].tolist()
-                    succ += info["success"][done].float().tolist()
-                    ep_ret, ep_len = ep_ret.masked_fill(done, 0.0), ep_len.masked_fill(done, 0.0)
-                if len(rets) >= self.episodes:
-                    break
-        rets, lens, succ = rets[: self.episodes], lens[: self.episodes], succ[: self.episodes]
-        lo, hi = env.reward_range
-        per_step = sum(r / max(n, 1) for r, n in zip(rets, lens, strict=False)) / max(len(rets), 1)
+        policy, _ = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device)
+        act = actor(policy, self.deterministic)
+        result = evaluate(env, act, self.episodes)
         print(
             json.dumps(
                 {
-                    "episodes": len(rets),
+                    "episodes": result.episodes,
                     "policy": "mean" if self.deterministic else "sampled",
-                    "mean_return": sum(rets) / max(len(rets), 1),
-                    "success_rate": sum(succ) / max(len(succ), 1),
-                    "normalised_return": (per_step - lo) / (hi - lo) if hi > lo else None,
+                    "mean_return": result.mean_return,
+                    "success_rate": result.success_rate,
+                    "normalised_return": result.normalised_return,
                 }
             )
         )
@@ -412,6 +360,7 @@ class TeachCmd:
 
     def run(self) -> int:
         """Check, write the command file atomically; print where and whether a trainer listens."""
+        from dexteach.demos.source import load_teacher_file
         from dexteach.rl.control import is_run_dir, load_teacher_demos, send_command, trainer_status
 
         if not self.run_dir.is_dir():
@@ -421,7 +370,7 @@ class TeachCmd:
         if self.command == "add-demos":
             if self.path is None:
                 raise DexteachError("add-demos needs a PATH to a demo file")
-            demos = load_teacher_demos(self.path, self.run_dir)
+            demos = load_teacher_demos(self.path, load_teacher_file, self.run_dir)
             what = f"add-demos {self.path} ({demos.num_episodes} episode(s))"
         elif self.path is not None:
             raise DexteachError(f"{self.command} takes no PATH, got {self.path}")

@@ -37,7 +37,8 @@ def env_spec(config: dict[str, Any]) -> dict[str, Any]:
 
 def load_checked(path: Path, config: dict[str, Any]) -> Any:
     """Load a demo file and check it against the run's env; one-line `DexteachError` when it does not fit."""
-    from dexteach.rl.demos import load_demo_source, validate_demos
+    from dexteach.demos.source import load_demo_source
+    from dexteach.rl.demos import validate_demos
 
     spec = env_spec(config)
     try:
@@ -61,7 +62,7 @@ def _stats(values: np.ndarray) -> dict[str, float] | None:
 
 def summary(path: Path) -> dict[str, Any]:
     """Per subtask: demos with steps in it, their lengths and returns; per file: demos and success share."""
-    from dexteach.rl.demos import load_demo_source
+    from dexteach.demos.source import load_demo_source
 
     demos = load_demo_source(path)
     names = list(demos.subtasks) or [str(i) for i in range(_num_subtasks(demos))]

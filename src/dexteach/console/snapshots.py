@@ -40,19 +40,17 @@ def render_strip(run_dir: Path, config: dict[str, Any], snap: SnapshotConfig) ->
     import torch
     from PIL import Image
 
-    from dexteach.commands.train import _load_run, make_env
+    from dexteach.commands.train import make_env
     from dexteach.render import FrameRenderer
-    from dexteach.rl.actor_critic import ActorCritic
-    from dexteach.rl.runio import CHECKPOINT, load_checkpoint
+    from dexteach.rl.run import actor, load_policy, load_run
 
     if config.get("task") == "toy":
         raise DexteachError("the toy env has no 3D scene to render")
-    cfg, _ = _load_run(run_dir)
-    ckpt = load_checkpoint(run_dir / CHECKPOINT)
+    cfg, _ = load_run(run_dir)
     torch.set_num_threads(1)
     env = make_env(cfg.task, snap.envs, seed=cfg.seed + 20_000, device="cpu", **cfg.env_kwargs)
-    policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std)
-    policy.load_state_dict(ckpt["ppo"]["policy"])
+    policy, ckpt = load_policy(run_dir, cfg, env.obs_dim, env.action_dim)
+    act = actor(policy)
     steps = env.max_episode_steps - 1
     marks = sorted({round(k * steps / max(snap.frames - 1, 1)) for k in range(snap.frames)})
     renderers = [FrameRenderer(env, snap.width, snap.height, env_id=i) for i in range(snap.envs)]
@@ -66,7 +64,7 @@ def render_strip(run_dir: Path, config: dict[str, Any], snap: SnapshotConfig) ->
                     for i, r in enumerate(renderers):
                         grid[i * snap.height:(i + 1) * snap.height, col * snap.width:(col + 1) * snap.width] = r.frame()
                 if t < steps:
-                    obs, *_ = env.step(policy.mean(obs).clamp(-1, 1))
+                    obs, *_ = env.step(act(obs))
     finally:
         for r in renderers:
             r.close()

@@ -21,7 +21,7 @@ from dexteach.rl.config import (
     thesis,
 )
 from dexteach.rl.control import send_command
-from dexteach.rl.demos import ArrayDemos, DemoData, human_return, load_demo_source, load_npz, save_npz
+from dexteach.rl.demos import ArrayDemos, DemoData, DemoLoader, human_return, load_npz, save_npz
 from dexteach.rl.ppo import PPO, gaussian_kl, ppo_loss
 from dexteach.rl.schedule import StuckReplay, SubtaskCurriculum, WarmStart, is_stuck
 from dexteach.rl.storage import RolloutStorage, compute_gae
@@ -37,6 +37,7 @@ __all__ = [
     "BehaviourCloning",
     "CurriculumConfig",
     "DemoData",
+    "DemoLoader",
     "LogConfig",
     "PPOConfig",
     "PolicyConfig",
@@ -53,7 +54,6 @@ __all__ = [
     "gaussian_kl",
     "human_return",
     "is_stuck",
-    "load_demo_source",
     "load_npz",
     "ppo_loss",
     "save_npz",

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from dexteach.errors import DexteachError, check_choice
-from dexteach.rl.demos import DemoData, load_demo_source
+from dexteach.rl.demos import DemoData, DemoLoader
 
 COMMAND_NAMES = ("replay", "next-subtask", "pause", "resume", "add-demos", "continue")
 COMMANDS_DIR = "commands"
@@ -131,39 +131,30 @@ def _kind(mode: int) -> str:
     return "a special file"
 
 
-def load_teacher_demos(path: str | Path, run_dir: str | Path | None = None, **expect: Any) -> DemoData:
-    """Load the demo file of an add-demos command and check it against the run; one-line error otherwise.
+def load_teacher_demos(path: str | Path, load: DemoLoader, run_dir: str | Path | None = None,
+                       **expect: Any) -> DemoData:
+    """Read the demo file of an add-demos command with `load` and check it against the run; one line otherwise.
 
-    `expect` holds what is known of the run (task, obs_dim, action_dim, subtasks); by default it is read from
-    RUN_DIR/env.json (dims, written by the trainer) and RUN_DIR/config.json (task). Unknown items are skipped.
+    `load` reads the file (PATH or PATH:0,2,5) and says what is wrong with it as a file (missing, a directory,
+    not demos); the command layer gives ``dexteach.demos.source.load_teacher_file``. `expect` holds what is
+    known of the run (task, obs_dim, action_dim, subtasks); by default it is read from RUN_DIR/env.json (dims,
+    written by the trainer) and RUN_DIR/config.json (task). Unknown items are skipped.
     """
-    from dexteach.demos.selector import parse_demo_spec  # PATH or PATH:0,2,5 (as load_demo_source reads it)
-
-    p = parse_demo_spec(path)[0]
-    if not p.exists():
-        raise DexteachError(f"demo file not found: {p}")
-    if not p.is_file():
-        raise DexteachError(f"{p} is {_kind(os.stat(p).st_mode)}, not a demo file")
     if run_dir is not None and not expect:
         expect = {**(run_env_info(run_dir) or {})}
         expect.setdefault("task", (_read_json(Path(run_dir) / "config.json") or {}).get("task"))
-    try:
-        demos = load_demo_source(path)
-    except DexteachError:
-        raise
-    except Exception as exc:  # a garbage file can fail in numpy, zipfile or h5py in many ways: all mean "not demos"
-        raise DexteachError(f"{p} is not a demo file ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
+    demos = load(str(path))
     task, subtasks = expect.get("task"), tuple(expect.get("subtasks") or ())
     if task and demos.task and demos.task != task:
-        raise DexteachError(f"{p} holds demos for task {demos.task!r}, but the run trains {task!r}")
+        raise DexteachError(f"{path} holds demos for task {demos.task!r}, but the run trains {task!r}")
     for key in ("obs_dim", "action_dim"):
         want = expect.get(key)
         if want is not None and getattr(demos, key) != want:
-            raise DexteachError(f"{p} has {key} {getattr(demos, key)}, but the run's env has {key} {want}")
+            raise DexteachError(f"{path} has {key} {getattr(demos, key)}, but the run's env has {key} {want}")
     if subtasks and demos.subtasks and tuple(demos.subtasks) != subtasks:
-        raise DexteachError(f"{p} has subtasks {tuple(demos.subtasks)}, but the run's env has {subtasks}")
+        raise DexteachError(f"{path} has subtasks {tuple(demos.subtasks)}, but the run's env has {subtasks}")
     if demos.num_episodes == 0:
-        raise DexteachError(f"{p} holds no episodes")
+        raise DexteachError(f"{path} holds no episodes")
     return demos
 
 

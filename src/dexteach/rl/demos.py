@@ -9,11 +9,13 @@ optional ``reward`` (M,) float and optional scalars/arrays ``task`` (str) and ``
 `ArrayDemos` holds the actions it is given (``actions_raw``); `ArrayDemos.filtered` applies eq 15-16 per demo,
 like ``DemoDataset.filtered``. Its ``arrays(filtered=True)`` gives the filtered actions once a filter ran and
 otherwise the given ones: in-memory arrays are the caller's prepared data. Recorded files (``DemoDataset``) are
-strict and raise instead. `load_demo_source` takes ``PATH`` or ``PATH:0,2,5`` (`dexteach.demos.selector`).
+strict and raise instead. rl reads no demo file but its own npz: a `DemoLoader` the command layer gives it
+(``dexteach.demos.source``) reads ``PATH`` or ``PATH:0,2,5`` of any format.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -39,6 +41,10 @@ class DemoData(Protocol):
     def subtask_returns(self, subtask: int) -> np.ndarray: ...
 
     def subtask_lengths(self, subtask: int) -> np.ndarray: ...
+
+
+DemoLoader = Callable[[str], DemoData]
+"""Reads a demo spec (a path, or ``PATH:0,2,5``) into `DemoData`; one-line `DexteachError` when it cannot."""
 
 
 class ArrayDemos:
@@ -184,25 +190,6 @@ def load_npz(path: str | Path) -> ArrayDemos:
             task=str(z["task"]) if "task" in z else "",
             subtasks=tuple(z["subtasks"].tolist()) if "subtasks" in z else (),
         )
-
-
-def load_demo_source(spec: str | Path) -> DemoData:
-    """Load demos from a ``.npz`` (this module) or anything ``dexteach.demos.load_demos`` reads.
-
-    ``spec`` is a path, or ``PATH:0`` / ``PATH:0,2,5`` to keep only those episodes (in that order).
-    """
-    from dexteach.demos.selector import parse_demo_spec  # the demos package is imported lazily here
-
-    p, indices = parse_demo_spec(spec)
-    if not p.exists():
-        raise DexteachError(f"demos not found: {p}")
-    if p.suffix == ".npz":
-        data: DemoData = load_npz(p)
-    else:
-        from dexteach.demos import load_demos
-
-        data = load_demos(p)
-    return data if indices is None else data.select(indices)
 
 
 def validate_demos(demos: DemoData, task: str, obs_dim: int, action_dim: int, subtasks: tuple[str, ...]) -> None:

@@ -11,7 +11,8 @@ object arrays; read it with ``allow_pickle=False``):
 - ``task`` and ``task_config`` (JSON of ``dataclasses.asdict(env.cfg)`` when the env has a dataclass config),
   ``subtask`` (index) and ``subtask_name``, as 0-d arrays.
 
-Only the VecEnv protocol is used (`get_state`, ``num_envs``, ``subtasks``): no simulator import here.
+Only the `dexteach.vec_env.VecEnv` protocol is used (`get_state`, ``num_envs``, ``subtasks``, and ``cfg`` where
+the env has one): no simulator import here.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dexteach.vec_env import VecEnv
 
 STATES_DIR = "states"
 SKIP_KEYS = ("rng", "gen")  # generator states: not an env state, and not plain numbers per env
@@ -50,19 +53,19 @@ def _arrays(tree: Any, num_envs: int, count: int, prefix: str = "") -> dict[str,
     return out
 
 
-def task_config_json(env: Any) -> str:
+def task_config_json(env: VecEnv) -> str:
     """JSON of the env's dataclass config (``{}`` when it has none)."""
     cfg = getattr(env, "cfg", None)
     return json.dumps(dataclasses.asdict(cfg)) if dataclasses.is_dataclass(cfg) else "{}"
 
 
-def save_states(env: Any, path: str | os.PathLike, task: str, subtask: int, count: int = 4) -> Path:
+def save_states(env: VecEnv, path: str | os.PathLike, task: str, subtask: int, count: int = 4) -> Path:
     """Write the first ``count`` env states of ``env`` to ``path`` (atomically: a temp file, then os.replace)."""
     state = env.get_state()
     if not isinstance(state, dict):
         raise TypeError(f"env.get_state() gave {type(state).__name__}, not a dict of arrays")
     n = min(int(count), int(env.num_envs))
-    names = tuple(getattr(env, "subtasks", ()))
+    names = tuple(env.subtasks)
     arrays = _arrays(state, int(env.num_envs), n)
     arrays |= {"task": np.array(task), "task_config": np.array(task_config_json(env)),
                "subtask": np.array(int(subtask)),
@@ -89,7 +92,7 @@ def show_teacher(trainer: Any, subtask: int | None, count: int = 4) -> Path | No
     if run_dir is None:
         return None
     task = trainer.cfg.task
-    names = tuple(getattr(trainer.env, "subtasks", ()))
+    names = tuple(trainer.env.subtasks)
     if subtask is None:  # demos of every subtask are missing: record whole demos from these states
         path, name, flag = Path(run_dir) / STATES_DIR / "waiting_all.npz", "all", ""
     else:

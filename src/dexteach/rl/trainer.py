@@ -7,10 +7,12 @@ Per iteration: apply pending commands (pause blocks here), roll out ``num_steps`
 iteration), PPO update, plug-ins (`dexteach.rl.schedule`), one metrics line, a checkpoint every
 ``save_interval`` iterations. Metrics: ``mean_episode_return`` is r_bar of eq 18 (mean of the last N episode
 returns, R_e); ``r_bar`` is the same value but only once R_e holds N returns (None before), which is what the
-schedule uses; ``normalised_return`` is (mean per-step reward of the episodes in R_e - lo) / (hi - lo) with
-(lo, hi) = ``env.reward_range``; ``success_rate`` is the share of those episodes whose last step had
+schedule uses; ``normalised_return`` is `dexteach.rl.run.normalised_return` of the episodes in R_e (as
+``eval`` reports it); ``success_rate`` is the share of those episodes whose last step had
 ``info["success"]``. A checkpoint holds everything needed to continue bit-exactly: networks, optimisers, lr,
 plug-in state, R_e, RNG states, the last observation, the device episode accumulators and ``env.get_state()``.
+The env is anything with the `dexteach.vec_env.VecEnv` protocol; demo files a teacher adds are read by the
+``load_demos`` the caller gives (rl reads no recorded demo file itself).
 """
 
 from __future__ import annotations
@@ -33,11 +35,13 @@ from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import BehaviourCloning
 from dexteach.rl.config import TrainConfig, to_dict, validate
 from dexteach.rl.control import CommandInbox, load_teacher_demos
-from dexteach.rl.demos import ConcatDemos, DemoData, load_demo_source, validate_demos
+from dexteach.rl.demos import ConcatDemos, DemoData, DemoLoader, validate_demos
 from dexteach.rl.ppo import PPO
 from dexteach.rl.progress import Progress
+from dexteach.rl.run import normalised_return
 from dexteach.rl.schedule import default_plugins
 from dexteach.threads import available_cores, num_threads
+from dexteach.vec_env import VecEnv
 
 # events printed on stderr even without the progress bar: what a teacher watching the log must see
 LOUD_EVENTS = frozenset({"missing_demos", "paused", "command", "add_demos", "command_rejected", "command_dropped"})
@@ -49,12 +53,13 @@ class Trainer:
     def __init__(
         self,
         cfg: TrainConfig,
-        env: Any,
+        env: VecEnv,
         demos: DemoData | None = None,
         replay_demos: DemoData | None = None,
         run_dir: str | Path | None = None,
         plugins: list | None = None,
         prepare_demos: Callable[[DemoData, str], DemoData] | None = None,
+        load_demos: DemoLoader | None = None,
     ):
         validate(cfg)  # one clear line per bad value, before anything is built
         runio.seed_everything(cfg.seed)
@@ -65,6 +70,7 @@ class Trainer:
         self.demos, self.replay_demos, self.demos_version = demos, replay_demos, 0
         # demos a teacher adds (and a resume reloads) are prepared as the run's own were: filtered by default
         self.prepare_demos = prepare_demos or (lambda d, spec: d.filtered(cfg.filter))
+        self.load_demos = load_demos  # reads a teacher's demo file; rl reads none itself (see rl.demos.DemoLoader)
         self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
         actor_params = sum(p.numel() for n, p in self.policy.named_parameters() if not n.startswith("critic"))
@@ -134,7 +140,7 @@ class Trainer:
 
     def _apply(self, cmd: str, arg: str | None) -> None:
         if cmd == "add-demos":  # checked before it is logged as accepted
-            extra = load_teacher_demos(arg, task=self.cfg.task, obs_dim=self.env.obs_dim,
+            extra = load_teacher_demos(arg, self._loader(), task=self.cfg.task, obs_dim=self.env.obs_dim,
                                        action_dim=self.env.action_dim, subtasks=tuple(self.env.subtasks))
             extra = self.prepare_demos(extra, str(arg))
         self.log_event("command", f"teacher: {cmd}" + (f" {arg}" if arg else ""))
@@ -152,6 +158,12 @@ class Trainer:
         elif cmd == "add-demos":
             self.add_demos(extra)
             self.added_demo_paths.append(str(arg))
+
+    def _loader(self) -> DemoLoader:
+        if self.load_demos is None:
+            raise DexteachError("this trainer reads no demo files: build it with Trainer(load_demos=...), e.g. "
+                                "dexteach.demos.source.load_teacher_file (dexteach train does)")
+        return self.load_demos
 
     def add_demos(self, extra: DemoData) -> None:
         """Add demonstrations to D (and D_m when it is the same set); thresholds are recomputed."""
@@ -275,15 +287,13 @@ class Trainer:
         self.ep_success.extend(roll["success"])
         have = len(self.ep_returns)
         mean_ret = float(np.mean(self.ep_returns)) if have else None
-        lo, hi = (float(x) for x in self.env.reward_range)
-        per_step = np.asarray(self.ep_returns) / np.maximum(np.asarray(self.ep_lengths), 1.0) if have else None
         steps = self.cfg.ppo.num_steps * self.env.num_envs
         return {
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "mean_episode_return": mean_ret,
             "r_bar": mean_ret if have >= self.cfg.episode_window else None,
-            "normalised_return": float((per_step.mean() - lo) / (hi - lo)) if have and hi > lo else None,
+            "normalised_return": normalised_return(self.ep_returns, self.ep_lengths, self.env.reward_range),
             "success_rate": float(np.mean(self.ep_success)) if have else None,
             "episodes": len(roll["returns"]),
             "subtask": self.subtask,
@@ -410,7 +420,7 @@ class Trainer:
             buf.extend(values)
         self.started = state["started"]
         for path in state.get("added_demos", []):  # demos a teacher added during the run
-            self.add_demos(self.prepare_demos(load_demo_source(path), path))
+            self.add_demos(self.prepare_demos(self._loader()(path), path))
             self.added_demo_paths.append(path)
         self.events.clear()
         if state.get("env") is not None and state.get("obs") is not None:

@@ -1,0 +1,160 @@
+"""A run dir read back: its config and run.json, its policy from the checkpoint, and how well that policy does.
+
+`Trainer` writes a run dir; this module is the one place that reads it for ``eval``, ``resume``, ``demos
+synth --expert`` and the console. `load_run` checks config.json (the resolved `TrainConfig`) and run.json
+(task, demo paths) and raises one line naming the file for anything wrong. `load_policy` rebuilds the
+actor-critic for an env's dims from RUN_DIR/checkpoint.pt. `evaluate` rolls a policy until N episodes finish.
+`normalised_return` is the score the trainer's metrics and ``eval`` both report: (mean per-step reward of the
+episodes - lo) / (hi - lo), with (lo, hi) = ``env.reward_range``. Only the VecEnv protocol is used; the
+command layer builds the env.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypedDict
+
+import numpy as np
+import torch
+
+from dexteach.errors import DexteachError
+from dexteach.rl.actor_critic import ActorCritic
+from dexteach.rl.config import TrainConfig, from_dict
+from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
+from dexteach.vec_env import VecEnv
+
+Act = Callable[[torch.Tensor], torch.Tensor]  # observations (N, obs_dim) -> actions (N, action_dim) in [-1, 1]
+
+
+class RunInfo(TypedDict):
+    """run.json: the task and the demo files the run was started with (absolute paths, or None)."""
+
+    task: str
+    demos: str | None
+    replay_demos: str | None
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise DexteachError(f"{path}: not a text file") from None
+    except json.JSONDecodeError as exc:
+        raise DexteachError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+
+
+def load_run(run_dir: Path) -> tuple[TrainConfig, RunInfo]:
+    """The run's TrainConfig and run.json, each checked: one line naming the file for anything wrong."""
+    cfg_path, run_path = run_dir / "config.json", run_dir / "run.json"
+    if not cfg_path.is_file() or not run_path.is_file():
+        raise DexteachError(f"{run_dir} is not a run dir (config.json / run.json missing)")
+    data = _read_json(cfg_path)
+    try:  # from_dict validates every value against its field's type and bounds (rl.config.validate)
+        cfg = from_dict(TrainConfig, data)
+    except (DexteachError, TypeError, ValueError, KeyError) as exc:
+        raise DexteachError(f"{cfg_path}: {exc}") from None
+    run = _read_json(run_path)
+    if not isinstance(run, dict):
+        raise DexteachError(f"{run_path}: expected a JSON object, got {type(run).__name__}")
+    if not isinstance(run.get("task"), str) or run["task"] != cfg.task:
+        raise DexteachError(f"{run_path}: task {run.get('task')!r} does not match config.json's {cfg.task!r}")
+    for key in ("demos", "replay_demos"):
+        if not isinstance(run.get(key), str | None):
+            raise DexteachError(f"{run_path}: {key} must be a path or null, got {json.dumps(run[key])[:60]}")
+    return cfg, run  # type: ignore[return-value]  # checked above: the keys RunInfo names
+
+
+def checkpoint_of(run_dir: Path) -> Path:
+    """RUN_DIR/checkpoint.pt; one line when the run has none (yet)."""
+    path = run_dir / CHECKPOINT
+    if not path.is_file():
+        raise DexteachError(f"no checkpoint in {run_dir}")
+    return path
+
+
+def load_policy(run_dir: Path, cfg: TrainConfig, obs_dim: int, action_dim: int,
+                device: str | torch.device = "cpu") -> tuple[ActorCritic, dict[str, Any]]:
+    """The run's actor-critic for an env of these dims, weights from its checkpoint; and the checkpoint.
+
+    ``cfg`` is the run's (`load_run`): it gives the network sizes. Weights that do not fit (another task or net
+    size) raise one line naming the checkpoint.
+    """
+    path = checkpoint_of(run_dir)
+    state = load_checkpoint(path)
+    policy = ActorCritic(obs_dim, action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
+    load_policy_weights(policy, state["ppo"]["policy"], path)
+    return policy, state
+
+
+def actor(policy: ActorCritic, deterministic: bool = True) -> Act:
+    """The policy as an env's action function: its mean (or, not deterministic, a sample), clamped to [-1, 1]."""
+
+    def act(obs: torch.Tensor) -> torch.Tensor:
+        return (policy.mean(obs) if deterministic else policy.act(obs)[0]).clamp(-1, 1)
+
+    return act
+
+
+def normalised_return(returns: Sequence[float], lengths: Sequence[float],
+                      reward_range: tuple[float, float]) -> float | None:
+    """(mean over episodes of return / length - lo) / (hi - lo); None without episodes or with hi <= lo.
+
+    A length below 1 counts as 1. E.g. returns (3, 1), lengths (3, 2), range (0, 2): per-step rewards 1 and
+    0.5, mean 0.75, normalised 0.375.
+    """
+    lo, hi = (float(x) for x in reward_range)
+    if not len(returns) or not hi > lo:
+        return None
+    per_step = np.asarray(returns) / np.maximum(np.asarray(lengths), 1.0)
+    return float((per_step.mean() - lo) / (hi - lo))
+
+
+@dataclass
+class Evaluation:
+    """What `evaluate` saw: per finished episode its return, length and success, and their summaries."""
+
+    returns: list[float]
+    lengths: list[float]
+    successes: list[float]
+    normalised_return: float | None
+
+    @property
+    def episodes(self) -> int:
+        """Episodes evaluated."""
+        return len(self.returns)
+
+    @property
+    def mean_return(self) -> float:
+        """Mean episode return (0 without episodes)."""
+        return sum(self.returns) / max(len(self.returns), 1)
+
+    @property
+    def success_rate(self) -> float:
+        """Share of episodes whose last step had ``info["success"]`` (0 without episodes)."""
+        return sum(self.successes) / max(len(self.successes), 1)
+
+
+def evaluate(env: VecEnv, act: Act, episodes: int) -> Evaluation:
+    """Roll `act` in `env` from a reset until `episodes` episodes finish (at most 100 episode lengths)."""
+    rets: list[float] = []
+    lens: list[float] = []
+    succ: list[float] = []
+    ep_ret = torch.zeros(env.num_envs, device=env.device)
+    ep_len = torch.zeros(env.num_envs, device=env.device)
+    obs = env.reset()
+    with torch.inference_mode():
+        for _ in range(100 * env.max_episode_steps):
+            obs, rew, term, trunc, info = env.step(act(obs))
+            ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
+            if bool(done.any()):
+                rets += ep_ret[done].tolist()
+                lens += ep_len[done].tolist()
+                succ += info["success"][done].float().tolist()
+                ep_ret, ep_len = ep_ret.masked_fill(done, 0.0), ep_len.masked_fill(done, 0.0)
+            if len(rets) >= episodes:
+                break
+    rets, lens, succ = rets[:episodes], lens[:episodes], succ[:episodes]
+    return Evaluation(rets, lens, succ, normalised_return(rets, lens, env.reward_range))
