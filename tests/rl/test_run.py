@@ -1,0 +1,102 @@
+"""dexteach.rl.run: a run dir read back (config, policy), a policy evaluated, the normalised return."""
+
+import pytest
+import torch
+
+from dexteach.errors import DexteachError
+from dexteach.rl import ToyVecEnv, Trainer, save_npz, toy_demos
+from dexteach.rl.run import actor, evaluate, load_policy, load_run, normalised_return
+
+
+@pytest.mark.parametrize(
+    ("returns", "lengths", "reward_range", "expected"),
+    [
+        ((3.0, 1.0), (3.0, 2.0), (0.0, 2.0), 0.375),  # per step 1 and 0.5, mean 0.75, / 2
+        ((3.0, 1.0), (3.0, 2.0), (-1.0, 1.0), 0.875),  # (0.75 + 1) / 2
+        ((2.0,), (0.0,), (0.0, 4.0), 0.5),  # a length below 1 counts as 1
+        ((), (), (0.0, 1.0), None),  # no episodes yet
+        ((1.0,), (1.0,), (1.0, 1.0), None),  # no range to normalise by
+    ],
+)
+def test_normalised_return_by_hand(returns, lengths, reward_range, expected):
+    assert normalised_return(returns, lengths, reward_range) == expected
+
+
+def test_trainer_metric_is_the_shared_normalised_return(cfg_factory):
+    tr = Trainer(cfg_factory("ppo", num_envs=4), ToyVecEnv(4, max_episode_steps=3))
+    m = tr.iterate()
+    per_step = [r / n for r, n in zip(tr.ep_returns, tr.ep_lengths, strict=True)]
+    assert len(per_step) > 0  # 3-step episodes finish within an iteration
+    assert m["normalised_return"] == pytest.approx(sum(per_step) / len(per_step))  # toy range (0, 1)
+    assert m["normalised_return"] == normalised_return(tr.ep_returns, tr.ep_lengths, ToyVecEnv.reward_range)
+
+
+def _zero(obs: torch.Tensor) -> torch.Tensor:
+    return torch.zeros(obs.shape[0], 2)
+
+
+def test_evaluate_counts_what_a_hand_rollout_sees():
+    by_hand = ToyVecEnv(2, seed=5, max_episode_steps=6)
+    obs, total = by_hand.reset(), torch.zeros(2)
+    for _ in range(6):  # zero actions never push the box home: both episodes run the full 6 steps
+        obs, rew, term, trunc, _ = by_hand.step(_zero(obs))
+        total += rew
+    assert bool((term | trunc).all())
+    got = evaluate(ToyVecEnv(2, seed=5, max_episode_steps=6), _zero, episodes=2)
+    assert got.episodes == 2 and got.lengths == [6.0, 6.0]
+    assert got.returns == pytest.approx(total.tolist())
+    assert got.mean_return == pytest.approx(float(total.mean()))
+    assert got.normalised_return == pytest.approx(float(total.mean()) / 6)
+    assert got.success_rate == 0.0
+
+
+def test_evaluate_a_real_task():
+    from dexteach import make_vec
+
+    env = make_vec("open_scissors", 2, seed=0)
+    got = evaluate(env, lambda o: torch.zeros(o.shape[0], env.action_dim), episodes=2)
+    lo, hi = env.reward_range
+    per_step = [r / n for r, n in zip(got.returns, got.lengths, strict=True)]
+    assert got.episodes == 2 and all(0 < n <= env.max_episode_steps for n in got.lengths)
+    assert got.normalised_return == pytest.approx((sum(per_step) / 2 - lo) / (hi - lo))
+    assert 0.0 <= got.normalised_return <= 1.0
+
+
+def test_load_policy_gives_the_trained_weights(cfg_factory, tmp_path):
+    tr = Trainer(cfg_factory("ppo", num_envs=4), ToyVecEnv(4), run_dir=tmp_path)
+    tr.train(1)
+    (tmp_path / "run.json").write_text('{"task": "toy", "demos": null, "replay_demos": null}')
+    cfg, run = load_run(tmp_path)
+    assert cfg == tr.cfg and run == {"task": "toy", "demos": None, "replay_demos": None}
+    policy, state = load_policy(tmp_path, cfg, ToyVecEnv.obs_dim, ToyVecEnv.action_dim)
+    assert state["iteration"] == 1
+    obs = torch.randn(5, ToyVecEnv.obs_dim) * 3
+    with torch.no_grad():
+        assert torch.equal(actor(policy)(obs), tr.policy.mean(obs).clamp(-1, 1))
+    with pytest.raises(DexteachError, match="checkpoint.pt: the policy weights do not fit"):
+        load_policy(tmp_path, cfg, ToyVecEnv.obs_dim + 1, ToyVecEnv.action_dim)
+    (tmp_path / "checkpoint.pt").unlink()
+    with pytest.raises(DexteachError, match="no checkpoint in"):
+        load_policy(tmp_path, cfg, ToyVecEnv.obs_dim, ToyVecEnv.action_dim)
+
+
+def test_add_demos_reads_through_the_given_loader(cfg_factory, tmp_path):
+    """rl reads no demo file: add-demos goes through the loader the caller gives, and is refused without one."""
+    cfg = cfg_factory("ibc-rl", num_envs=4)
+    bare = Trainer(cfg, ToyVecEnv(4), demos=toy_demos(1))
+    bare.send("add-demos", "more.npz")
+    events = bare.iterate()["events"]
+    assert any(e["event"] == "command_rejected" and "reads no demo files" in e["reason"] for e in events)
+    asked = []
+
+    def loader(spec: str):
+        asked.append(spec)
+        return toy_demos(2)
+
+    tr = Trainer(cfg, ToyVecEnv(4), demos=toy_demos(1), load_demos=loader)
+    tr.send("add-demos", "anything:0")
+    tr.iterate()
+    assert asked == ["anything:0"] and tr.demos.num_episodes == 3 and tr.added_demo_paths == ["anything:0"]
+    save_npz(tmp_path / "d.npz", toy_demos(2))
+    with pytest.raises(DexteachError, match="reads no demo files"):  # a resume that must reload added demos
+        Trainer(cfg, ToyVecEnv(4)).load_state_dict({**tr.state_dict(), "added_demos": [str(tmp_path / "d.npz")]})
