@@ -3,7 +3,9 @@
 Layers: `ActorCritic` (networks) -> `RolloutStorage` + `compute_gae` (data) -> `PPO` / `BehaviourCloning`
 (algorithms) -> schedule plug-ins (`WarmStart`, `SubtaskCurriculum`, `StuckReplay`) -> `Trainer` (loop,
 logging, checkpoints, teacher commands). Configs are the dataclasses of `dexteach.rl.config` (presets
-``thesis`` and ``small``). `ToyVecEnv` is a two-subtask torch env for tests and demos of the CLI.
+``thesis`` and ``small``). `dexteach.rl.run` reads a run dir back (config, policy) and evaluates a policy.
+`ToyVecEnv` is a two-subtask torch env for tests and demos of the CLI. rl sees an env only through
+`dexteach.vec_env.VecEnv` and demos only through `DemoData`; demo files reach it through a `DemoLoader`.
 """
 
 from dexteach.rl.actor_critic import ActorCritic
