@@ -3,7 +3,9 @@
 Layers: `ActorCritic` (networks) -> `RolloutStorage` + `compute_gae` (data) -> `PPO` / `BehaviourCloning`
 (algorithms) -> schedule plug-ins (`WarmStart`, `SubtaskCurriculum`, `StuckReplay`) -> `Trainer` (loop,
 logging, checkpoints, teacher commands). Configs are the dataclasses of `dexteach.rl.config` (presets
-``thesis`` and ``small``). `ToyVecEnv` is a two-subtask torch env for tests and demos of the CLI.
+``thesis`` and ``small``). `dexteach.rl.run` reads a run dir back (config, policy) and evaluates a policy.
+`ToyVecEnv` is a two-subtask torch env for tests and demos of the CLI. rl sees an env only through
+`dexteach.vec_env.VecEnv` and demos only through `DemoData`; demo files reach it through a `DemoLoader`.
 """
 
 from dexteach.rl.actor_critic import ActorCritic
@@ -21,7 +23,7 @@ from dexteach.rl.config import (
     thesis,
 )
 from dexteach.rl.control import send_command
-from dexteach.rl.demos import ArrayDemos, DemoData, human_return, load_demo_source, load_npz, save_npz
+from dexteach.rl.demos import ArrayDemos, DemoData, DemoLoader, human_return, load_npz, save_npz
 from dexteach.rl.ppo import PPO, gaussian_kl, ppo_loss
 from dexteach.rl.schedule import StuckReplay, SubtaskCurriculum, WarmStart, is_stuck
 from dexteach.rl.storage import RolloutStorage, compute_gae
@@ -37,6 +39,7 @@ __all__ = [
     "BehaviourCloning",
     "CurriculumConfig",
     "DemoData",
+    "DemoLoader",
     "LogConfig",
     "PPOConfig",
     "PolicyConfig",
@@ -53,7 +56,6 @@ __all__ = [
     "gaussian_kl",
     "human_return",
     "is_stuck",
-    "load_demo_source",
     "load_npz",
     "ppo_loss",
     "save_npz",
