@@ -3,12 +3,10 @@ import json
 
 import h5py
 import numpy as np
-import pytest
 
 from dexteach.demos import DemoDataset
-from dexteach.demos.export import export_lerobot, export_robomimic
+from dexteach.demos.export import export_robomimic
 from dexteach.demos.plot import action_pca, plot_action_pca
-from dexteach.errors import DexteachError
 from dexteach.filters import FilterConfig
 
 
@@ -46,7 +44,3 @@ def test_robomimic_export(tmp_path, episode_factory):
         train, valid = [f[f"mask/{k}"][()].astype(str).tolist() for k in ("train", "valid")]
         assert len(valid) == 1 and sorted(train + valid) == [f"demo_{i}" for i in range(5)]
 
-
-def test_lerobot_stub_raises_clear_error(tmp_path, episode_factory):
-    with pytest.raises(DexteachError, match="lerobot"):
-        export_lerobot(DemoDataset([episode_factory()], "t"), tmp_path)

@@ -384,14 +384,14 @@ class PlotCmd:
 
 @dataclass
 class ExportCmd:
-    """Export demos to robomimic HDF5, a Minari dataset or LeRobot."""
+    """Export demos to robomimic HDF5 or a Minari dataset."""
 
     path: tyro.conf.Positional[Path]
     """Demo file."""
-    format: Literal["robomimic", "minari", "lerobot"]
+    format: Literal["robomimic", "minari"]
     """Target format."""
     out: str
-    """robomimic: output .hdf5; minari: dataset id (e.g. dexteach/task/teacher-v0); lerobot: root folder."""
+    """robomimic: output .hdf5; minari: dataset id (e.g. dexteach/task/teacher-v0)."""
 
     def run(self) -> int:
         """Export."""
@@ -403,9 +403,7 @@ class ExportCmd:
         ds = _load(self.path)
         if self.format == "robomimic":
             print(f"wrote {export.export_robomimic(ds, self.out)}")
-        elif self.format == "minari":
+        else:
             out = export_minari(ds, self.out)
             print(f"created Minari dataset {self.out} at {out.storage.data_path}")
-        else:
-            export.export_lerobot(ds, self.out)
         return 0

@@ -1,4 +1,4 @@
-"""Exporters to other demonstration formats: robomimic HDF5 (h5py only) and a guarded LeRobot stub.
+"""Exporter to robomimic HDF5 (h5py only); Minari export lives in ``dataset.py``.
 
 robomimic layout: ``data`` (attrs ``total``, ``env_args`` JSON) with ``demo_<i>`` groups (attr ``num_samples``)
 holding ``actions`` (N, A), ``states`` (N, S: the sim state *before* each action), ``rewards``, ``dones``,
@@ -50,12 +50,3 @@ def export_robomimic(dataset: DemoDataset, path: str | os.PathLike, valid_fracti
             f.create_dataset(f"mask/{key}", data=np.array(members, dtype="S"))
     return path
 
-
-def export_lerobot(dataset: DemoDataset, root: str | os.PathLike, repo_id: str = "local/dexteach", fps: int = 60):
-    """LeRobot v3 export: not implemented here; raises a clear error when lerobot is unavailable."""
-    try:
-        import lerobot  # noqa: F401
-    except ImportError:
-        raise DexteachError("LeRobot export needs 'pip install lerobot' (lerobot >= 0.5 requires Python >= 3.12); "
-                            "use export_minari or export_robomimic instead") from None
-    raise DexteachError("LeRobot export is not implemented yet; use export_minari or export_robomimic")
