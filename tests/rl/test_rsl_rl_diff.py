@@ -5,16 +5,15 @@ Both learners get the same networks (our initial weights copied into rsl-rl's ``
 rollout, driven through each one's public act / process_env_step / compute_returns / update. They must agree on
 what they store, the GAE returns and normalised advantages, the reported losses, the gradients and the updated
 parameters. One minibatch (the whole batch), so minibatch sampling cannot differ; fixed learning rate, so neither
-adapts it.
+adapts it. Our `PPO.act` / `compute_returns` run under ``torch.no_grad`` themselves, so what they store carries no
+autograd graph with or without the caller's ``torch.inference_mode`` (`Trainer` uses it); rsl-rl detaches inside
+``act``. Both give the same update either way (test_rollout_outside_inference_mode_matches).
 
 Known differences, kept out of the matched cases and pinned by their own tests:
 
 - gradient clipping: we clip the global norm over actor + critic + log-std together, rsl-rl clips the actor (with
   its std) and the critic separately, each to ``max_grad_norm``. Once a norm exceeds the bound the clipped
   gradients (and so the Adam steps) differ; the matched cases keep every norm below the bound, so neither clips.
-- detaching: our `PPO.act` / `compute_returns` store what they compute, autograd graph included, and rely on the
-  caller's ``torch.inference_mode`` (as `Trainer` does); rsl-rl detaches inside ``act``. Called without it, our
-  old log-probs move with the policy, the ratio's gradient vanishes and the value targets get a gradient.
 - timeouts: rsl-rl bootstraps a timeout with gamma * V(s_t) of the step's own observation, we with
   gamma * V(final_obs); the rollouts here have terminations only.
 - value clipping: rsl-rl reuses the ratio clip range, so ``value_clip`` is only compared at ``value_clip == clip``.
@@ -124,7 +123,7 @@ def _rollout(
 ) -> None:
     """Drive both through the same rollout (same obs, rewards, terminations and, via the seed, the same actions).
 
-    Our side runs under ``torch.inference_mode`` as `Trainer` runs it (see the module docstring).
+    Our side runs under ``torch.inference_mode`` as `Trainer` runs it, or without it when ``ours_no_grad`` is False.
     """
     g = torch.Generator().manual_seed(1)
     ours_mode = torch.inference_mode if ours_no_grad else contextlib.nullcontext
