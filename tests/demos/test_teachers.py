@@ -4,12 +4,14 @@ import numpy as np
 import pytest
 import torch
 
+from dexteach import TASKS
 from dexteach.demos.record import Recorder
 from dexteach.demos.teachers import TEACHERS, make_teacher, synth_episode
 
 torch.set_num_threads(1)
-# (task, k): demo k of `dexteach demos synth --seed 0` (teacher k, seed k), one per task, spread over strategies
-CASES = [("grasp_and_place", 5), ("open_scissors", 0), ("close_door", 2), ("swing_cup", 2)]
+# (task, k): demo k of `dexteach demos synth --seed 0` (teacher k, seed k), one per registered task; k is the task's
+# place in the registry, so the cases spread over the strategies (k mod num_strategies)
+CASES = [(name, k) for k, name in enumerate(TASKS)]
 
 
 @pytest.mark.parametrize("task_name,k", CASES)
@@ -37,6 +39,6 @@ def test_swing_cup_teacher_turns_without_tipping():
 
 
 def test_teachers_registered_and_distinct():
-    assert set(TEACHERS) == {"grasp_and_place", "open_scissors", "close_door", "swing_cup"}
+    assert set(TEACHERS) == set(TASKS)  # every simulator task has a teacher
     a, b = make_teacher("close_door", 0, 0), make_teacher("close_door", 1, 0)
     assert a.strategy != b.strategy and a.name != b.name
