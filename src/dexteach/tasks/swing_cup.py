@@ -8,6 +8,7 @@ rot = 2 asin(|xyz(q_cup * conj(q_goal))|). Success: rot < 0.785 rad. Fails when 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -74,9 +75,14 @@ class SwingCup(BimanualTask):
         mujoco.mju_mulQuat(q, turn, self._home_obj_pose[3:])
         return np.concatenate([self._home_obj_pose[:3], q])
 
+    @functools.cached_property
+    def _goal_quat(self) -> torch.Tensor:
+        """The goal orientation, built once in float64 (cast to the backend dtype, it rounds as before)."""
+        return torch.as_tensor(self.goal_pose()[3:], dtype=torch.float64, device=self.device)
+
     def extra_quantities(self, src: torch.Tensor) -> dict[str, torch.Tensor]:
         """The remaining angle to the goal orientation."""
-        goal = torch.as_tensor(self.goal_pose()[3:], dtype=src.dtype, device=src.device)
+        goal = self._goal_quat.to(src.dtype)  # no copy when the backend is float64
         return {"rot": quat_angle_to(src[:, self._obj_quat_idx], goal.expand(src.shape[0], 4))}
 
     def reward_terms(self, q: Quantities) -> R.Terms:
