@@ -1,7 +1,7 @@
-import os
-
 import pytest
 import torch
+
+import dexteach  # noqa: F401 - sets MUJOCO_GL before a test module imports mujoco (its GL backend is fixed then)
 
 torch.set_num_threads(1)
 
@@ -10,7 +10,6 @@ torch.set_num_threads(1)
 def _in_tmp_cwd(tmp_path, monkeypatch):
     # MuJoCo writes MUJOCO_LOG.TXT into the working directory; keep the repo clean
     monkeypatch.chdir(tmp_path)
-    os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def _events_of(run_dir) -> list[dict]:

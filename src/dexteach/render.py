@@ -1,8 +1,8 @@
 """Headless rendering of one env of a batched task, and MP4 writing via imageio.
 
-MuJoCo picks its OpenGL backend from ``MUJOCO_GL``; with no display we default it to EGL and fall back to
-OSMesa, so rendering works on a server. Rendering is CPU-bound here (software GL): use it for videos, not
-for pixel observations in training.
+MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is imported; with no display, ``import dexteach``
+defaults it to EGL (``MUJOCO_GL=osmesa`` is the fallback), so rendering works on a server. Rendering is CPU-bound
+here (software GL): use it for videos, not for pixel observations in training.
 """
 
 from __future__ import annotations
@@ -16,16 +16,10 @@ import numpy as np
 from dexteach.errors import DexteachError
 
 
-def _ensure_gl() -> None:
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-        os.environ["MUJOCO_GL"] = "egl"
-
-
 class FrameRenderer:
     """Renders env ``env_id`` of a task from its ``overview`` camera (or a named one)."""
 
     def __init__(self, task, width: int = 640, height: int = 480, camera: str = "overview", env_id: int = 0):
-        _ensure_gl()
         import mujoco
 
         self.task, self.camera, self.env_id = task, camera, env_id
