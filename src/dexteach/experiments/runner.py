@@ -7,7 +7,10 @@ machine or a cluster, re-execution of a failed or lost trial (``max_retries`` wi
 nothing else to keep in sync. Each attempt looks at its run dir, so a retry resumes from the last checkpoint.
 
 Locally ``ray.init(num_cpus=<CPUs this process may use>)``; ``--address`` joins a running cluster (the
-experiment dir must then be on storage every node sees). ``--max-parallel`` caps how many trials are in flight.
+experiment dir must then be on storage every node sees, at the same path). A Ray worker's working directory is
+its node's, not the driver's, so each trial gets its run dir as an absolute path and runs in the driver's
+working directory (relative ``--out`` and demo paths mean what they mean where the command was typed).
+``--max-parallel`` caps how many trials are in flight.
 The driver prints one line per trial state change (polling the trial dirs' state files) and, on a terminal, a
 tqdm bar over iterations; the ETA uses this session's rate. Ray is an optional extra
 (``pip install dexteach[cluster]``).
@@ -175,12 +178,12 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     for t in spec.trials:
         if states[t.key] != "done":
             progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
-    pending, refs, failed = list(todo), {}, 0
+    pending, refs, failed, cwd = list(todo), {}, 0, os.getcwd()
     try:
         while pending or refs:
             while pending and len(refs) < cap:
                 t = pending.pop(0)
-                refs[task.remote(dataclasses.asdict(t), str(out / t.key), threads)] = t
+                refs[task.remote(dataclasses.asdict(t), str((out / t.key).absolute()), threads, cwd)] = t
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=poll_s)
             progress.poll()
             for ref in ready:

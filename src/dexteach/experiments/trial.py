@@ -128,8 +128,12 @@ def _fresh_start(run_dir: Path) -> None:
         shutil.rmtree(p) if p.is_dir() else p.unlink()
 
 
-def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int) -> dict[str, Any]:
-    """Run (or resume) one trial to its budget; write done.json; raise on failure so Ray retries it."""
+def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str | None = None) -> dict[str, Any]:
+    """Run (or resume) one trial to its budget; write done.json; raise on failure so Ray retries it.
+
+    ``cwd``: where the ``dexteach train`` child runs (the driver's working directory, so the trial's relative demo
+    paths resolve as in the spec; default: this process's).
+    """
     trial, out = Trial(**trial_data), Path(run_dir)
     out.mkdir(parents=True, exist_ok=True)
     if trial_state(out, trial.iterations) == "done":
@@ -148,7 +152,7 @@ def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int) -> dict[st
         log.write(f"--- attempt {attempt} on {socket.gethostname()}: dexteach {' '.join(argv)}\n")
         log.flush()
         child = subprocess.Popen([sys.executable, "-m", "dexteach.cli", *argv], stdout=log,
-                                 stderr=subprocess.STDOUT, env=env, preexec_fn=die_with_parent)
+                                 stderr=subprocess.STDOUT, env=env, cwd=cwd, preexec_fn=die_with_parent)
         _write_json(out / STATE, {"state": "running", "attempt": attempt, "host": socket.gethostname(),
                                   "pid": os.getpid(), "child": child.pid, "resumed": resume, "since": t0})
         rc = child.wait()
