@@ -24,19 +24,9 @@ pytest.importorskip("ray")
 
 from dexteach.rl import save_npz, toy_demos  # noqa: E402
 
-SPEC = """
-tasks = ["toy"]
-methods = ["ppo", "ibc-rl"]
-seeds = [0]
-iterations = 2
-num_envs = 4
-demos = "toy.npz"
-cfg = { ppo = { num_steps = 16 } }
-
-[resources]
-num_cpus = 1
-max_retries = 0
-"""
+# two one-CPU trials (the head has 2 CPUs); the demo path is relative to the driver's working directory
+SPEC = ('tasks = ["toy"]\nmethods = ["ppo", "ibc-rl"]\nseeds = 1\niterations = 2\nnum_envs = 4\ndemos = "toy.npz"\n'
+        'cfg = { ppo = { num_steps = 16 } }\n[resources]\nnum_cpus = 1\nmax_retries = 0\n')
 TRIALS = ["toy/ppo/seed0", "toy/ibc-rl/seed0"]
 RAY_CLI = "import sys; from ray.scripts.scripts import main; sys.exit(main())"  # the `ray` command of this Python
 
