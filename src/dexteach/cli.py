@@ -1,9 +1,10 @@
 """The ``dexteach`` command line.
 
 Every leaf command is a typed dataclass (fields with docstrings) whose ``run()`` does the work; tyro turns the
-dataclass into the command's flags and ``--help``. Commands are registered by their words (``"bench sim"``,
-``"demos record"``); the dispatcher picks the longest matching word sequence. A `DexteachError` (or a missing
-file) becomes one line on stderr and exit status 2.
+dataclass into the command's flags and ``--help`` (a command with a ``from_args(args, prog)`` classmethod calls
+tyro itself: ``train``, whose defaults depend on ``--preset``). Commands are registered by their words
+(``"bench sim"``, ``"demos record"``); the dispatcher picks the longest matching word sequence. A `DexteachError`
+(or a missing file) becomes one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ COMMANDS: dict[str, str] = {
     "tasks": "dexteach.commands.sim:TasksCmd",
     "render": "dexteach.commands.sim:RenderCmd",
     "bench sim": "dexteach.commands.sim:BenchSimCmd",
-    "plot": "dexteach.commands.sim:PlotCmd",
+    "plot": "dexteach.commands.plot:PlotCmd",
     "quickstart": "dexteach.commands.quickstart:QuickstartCmd",
     "train": "dexteach.commands.train:TrainCmd",
     "eval": "dexteach.commands.train:EvalCmd",
@@ -70,7 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     import tyro
 
     cls = getattr(importlib.import_module(mod_name), cls_name)
-    cmd = tyro.cli(cls, args=rest, prog=f"dexteach {words}", description=cls.__doc__)
+    if hasattr(cls, "from_args"):  # a command that parses its own way (train: defaults from --preset)
+        cmd = cls.from_args(rest, prog=f"dexteach {words}")
+    else:
+        cmd = tyro.cli(cls, args=rest, prog=f"dexteach {words}", description=cls.__doc__)
     try:
         result = cmd.run()
     except DexteachError as exc:

@@ -21,9 +21,10 @@ are then a copy of the raw ones, and the dataset records that choice instead of 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
+import tyro
 
 from dexteach.errors import DexteachError, check_choice
 
@@ -42,7 +43,7 @@ class FilterConfig:
     """Eq 16 neighbours: the k steps nearest in time, or the k nearest observations."""
     dims: tuple[int, ...] | None = None
     """Restrict both filters to these action indices (None = all)."""
-    method: Literal["thesis", "none"] = "thesis"
+    method: Annotated[Literal["thesis", "none"], tyro.conf.arg(aliases=("--filter",))] = "thesis"
     """'thesis': eq 15 then eq 16; 'none': keep the raw actions (a recorded choice, not a missing step)."""
 
     def to_dict(self) -> dict:

@@ -55,5 +55,5 @@ def test_unknown_task_is_one_line_and_exit_2(capsys):
 
 
 def test_bad_config_override_exit_2(capsys):
-    assert main(["render", "--task", "close_door", "--steps", "1", "--config", "variant=sideways"]) == 2
+    assert main(["render", "--task", "close_door", "--steps", "1", "--env", "variant=sideways"]) == 2
     assert "'inward', 'outward'" in capsys.readouterr().err

@@ -218,12 +218,13 @@ def test_thesis_preset_is_table1_state_and_noise(task):
 def test_train_preset_thesis_maps_to_the_thesis_state_and_old_noise_stays_reachable():
     from dexteach.commands.train import TrainCmd
 
-    cfg, *_ = TrainCmd(task="open_scissors", preset="thesis")._config()
+    cfg, *_ = TrainCmd.from_args(["--task", "open_scissors", "--preset", "thesis"], "t")._config()
     env = dexteach.make_vec(cfg.task, 1, **cfg.env_kwargs)
     assert env.obs_dim == 428 and env.cfg.noise_kind == "gaussian"
-    cfg, *_ = TrainCmd(task="open_scissors", preset="thesis", env=["obs_layout=reference", "noise_kind=held"])._config()
+    cfg, *_ = TrainCmd.from_args(["--task", "open_scissors", "--env", "obs_layout=reference", "noise_kind=held"],
+                                  "t")._config()
     old = dexteach.make_vec(cfg.task, 1, **cfg.env_kwargs)  # the earlier thesis preset: 417 dims, held bias
     assert old.obs_dim == 417 and old.cfg.noise_kind == "held" and old.noise_scale() == 1.0
     assert old.cfg.obs_noise == (0.0, 0.002) and old.cfg.action_noise == (0.0, 0.05)
-    cfg, *_ = TrainCmd(task="open_scissors", preset="small")._config()
+    cfg, *_ = TrainCmd.from_args(["--task", "open_scissors", "--preset", "small"], "t")._config()
     assert dexteach.make_vec(cfg.task, 1, **cfg.env_kwargs).cfg.obs_layout == "default"

@@ -27,11 +27,11 @@ def _load(path: Path, task: str | None = None):
 
 def _recording_env(task_name: str, seed: int, preset: str, env: list[str]):
     """The 1-env task demos are recorded in, with ``--preset`` and ``--env KEY=VALUE`` (the parser of `train`)."""
-    from dexteach.commands.sim import _parse_config
+    from dexteach.commands.common import parse_overrides
     from dexteach.tasks import make_vec
 
     check_choice("task", task_name, _task_names())
-    overrides = _parse_config(env)
+    overrides = parse_overrides(env)
     return make_vec(task_name, 1, seed=seed, preset=preset, **overrides), overrides
 
 

@@ -7,8 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-import tyro
-
+from dexteach.commands.common import parse_overrides
 from dexteach.errors import DexteachError
 
 
@@ -16,19 +15,6 @@ def _task_names() -> list[str]:
     from dexteach.tasks import TASKS
 
     return list(TASKS)
-
-
-def _parse_config(pairs: list[str]) -> dict:
-    out = {}
-    for p in pairs:
-        if "=" not in p:
-            raise DexteachError(f"config override {p!r} is not KEY=VALUE")
-        k, v = p.split("=", 1)
-        try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k] = v
-    return out
 
 
 @dataclass
@@ -75,8 +61,8 @@ class RenderCmd:
     """Frame width in pixels."""
     height: int = 480
     """Frame height in pixels."""
-    config: list[str] = field(default_factory=list)
-    """Task config overrides as KEY=VALUE (e.g. reward=bidexhands variant=outward)."""
+    env: list[str] = field(default_factory=list)
+    """Task config overrides as KEY=VALUE (e.g. reward=bidexhands variant=outward), as for train."""
 
     def run(self) -> int:
         """Simulate and write the video."""
@@ -89,7 +75,7 @@ class RenderCmd:
         check_choice("task", self.task, _task_names())
         if self.steps < 1:
             raise DexteachError("--steps must be >= 1")
-        env = make_vec(self.task, 1, seed=self.seed, **_parse_config(self.config))
+        env = make_vec(self.task, 1, seed=self.seed, **parse_overrides(self.env))
         g = torch.Generator().manual_seed(self.seed)
         if self.policy == "zero":
             def pol(obs):
@@ -129,24 +115,4 @@ class BenchSimCmd:
         else:
             print(f"{r.task} x{r.num_envs}: env {r.env_steps_per_s:,.0f} env-steps/s, raw ceiling "
                   f"{r.raw_steps_per_s:,.0f}, ratio {r.ratio:.3f} ({r.threads} threads)")
-        return 0
-
-
-@dataclass
-class PlotCmd:
-    """Learning curves of one or more runs (mean +- std over seeds per task and method) to a PNG."""
-
-    runs: tyro.conf.Positional[list[Path]]
-    """Run dirs written by `dexteach train`."""
-    out: Path = Path("learning_curve.png")
-    """Output PNG."""
-    metric: str = "normalised_return"
-    """Logged scalar to plot (normalised_return, mean_episode_return, success_rate, ...)."""
-
-    def run(self) -> int:
-        """Read metrics.jsonl of each run and plot."""
-        from dexteach.plots import plot_runs
-
-        path = plot_runs(self.runs, self.out, self.metric)
-        print(f"wrote {path}")
         return 0

@@ -13,11 +13,12 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import tyro
 
 from dexteach.errors import DexteachError
+from dexteach.rl.config import PRESETS, TrainConfig, thesis
 
 RUNS_DIR = Path("runs")
 
@@ -39,9 +40,9 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
     """Set dotted config fields from ``KEY=VALUE`` strings (values parsed as JSON, else kept as strings)."""
     import dataclasses
 
-    from dexteach.commands.sim import _parse_config
+    from dexteach.commands.common import parse_overrides
 
-    for key, value in _parse_config(pairs).items():
+    for key, value in parse_overrides(pairs).items():
         obj, *path = [cfg, *key.split(".")]
         for name in path[:-1]:
             if not dataclasses.is_dataclass(getattr(obj, name, None)):
@@ -54,6 +55,32 @@ def apply_overrides(cfg: Any, pairs: list[str]) -> None:
     from dexteach.rl.config import validate
 
     validate(cfg)  # before the env is built: a bad num_envs or section fails here, in one line
+
+
+def config_flags(cls: type = TrainConfig, prefix: str = "") -> dict[str, str]:
+    """Every ``dexteach train`` flag of a config field (names, aliases, ``--no-`` forms) -> its dotted key."""
+    import dataclasses
+    import typing
+
+    out: dict[str, str] = {}
+    hints = typing.get_type_hints(cls, include_extras=True)
+    for f in dataclasses.fields(cls):
+        hint, key = hints[f.name], prefix + f.name
+        base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
+        if dataclasses.is_dataclass(base):
+            out |= config_flags(base, key + ".")
+            continue
+        names = ["--" + key.replace("_", "-")]
+        names += [a for m in getattr(hint, "__metadata__", ()) for a in getattr(m, "aliases", None) or ()]
+        if base is bool:  # tyro's --no-X form: --no-progress, --log.no-progress
+            names += ["--" + "".join(n[2:].rpartition(".")[:2]) + "no-" + n[2:].rpartition(".")[2] for n in names]
+        out |= dict.fromkeys(names, key)
+    return out
+
+
+def given_flags(args: list[str]) -> list[str]:
+    """The flags in `args` as typed (``--a.b-c=1`` -> ``--a.b-c``; underscores read as dashes), in order."""
+    return list(dict.fromkeys(a.split("=", 1)[0].replace("_", "-") for a in args if a.startswith("--") and a != "--"))
 
 
 def load_run_demos(spec: str, cfg: Any, where: str) -> tuple[Any, dict[str, Any]]:
@@ -135,99 +162,97 @@ def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
 
 @dataclass
 class TrainCmd:
-    """Train a policy with ppo, warm-start (BC then PPO) or ibc-rl (subtasks + BC + active replay)."""
+    """Train a policy with ppo, warm-start (BC then PPO) or ibc-rl (subtasks + BC + active replay).
 
-    task: str | None = None
-    """Task name ('toy' for the built-in toy env); taken from the run dir with --resume."""
-    method: Literal["ppo", "warm-start", "ibc-rl"] | None = None
-    """Learning method (default ibc-rl)."""
+    Every training config field is a flag (--seed, --ppo.learning-rate, --bc.epochs, --stuck.window, ...) whose
+    default comes from --preset: `dexteach train --preset small --help` shows the small preset's.
+    """
+
+    preset: Literal["thesis", "small"] = "thesis"
+    """Config preset, the defaults the flags below override: 'thesis' (Table II, 512 envs) or 'small'
+    ([256,256,128], 64 envs, fixed lr 1e-4). A simulator task also gets Table I's state and noise with 'thesis'."""
     demos: Path | None = None
     """Demonstrations: a .npz (obs, actions, subtask, episode, reward) or a file dexteach.demos reads."""
     replay_demos: Path | None = None
     """Optional separate demos D_m for active replay (default: the --demos set)."""
-    preset: Literal["thesis", "small"] | None = None
-    """Config preset: 'thesis' (Table II, 512 envs; the default) or 'small' ([256,256,128], 64 envs)."""
-    seed: int | None = None
-    """Random seed (preset default 0)."""
-    iterations: int | None = None
-    """Total iterations (preset default 4000); with --resume, the new total."""
-    num_envs: int | None = None
-    """Parallel envs (preset default)."""
-    device: str | None = None
-    """Torch device (default cpu)."""
-    filter: Literal["thesis", "none"] | None = None
-    """Filter the demos before BC (Algorithm 1 line 5, eq 15-16): 'thesis' (default) or 'none' (raw actions).
-    Parameters: --cfg filter.a_threshold=0.02 filter.epsilon=0.1 filter.k=6 filter.neighbourhood=time."""
-    on_missing_demos: Literal["wait", "continue"] | None = None
-    """When a subtask has no demos: wait for teach-cmd, or continue without BC (default wait)."""
+    config: Annotated[TrainConfig, tyro.conf.arg(name="")] = field(default_factory=thesis)
     out: Path | None = None
     """Run dir (default runs/{task}__{method}__{seed}__{time})."""
     resume: Path | None = None
-    """Continue the run in this dir from its checkpoint. It keeps the run's task, method, demos, preset, seed,
-    num-envs, backend, env and cfg (giving one of them is an error); --iterations sets the new total."""
+    """Continue the run in this dir from its checkpoint. It keeps every setting of the run (giving any other flag
+    is an error); only --iterations (the new total), --progress/--no-progress, --no-tensorboard, --console and an
+    unchanged --device may go with it."""
     force: bool = False
     """Start over in an --out dir that already holds a run (its run files are removed)."""
-    progress: bool = True
-    """Show the progress bar."""
-    tensorboard: bool = True
-    """Write TensorBoard scalars (--no-tensorboard on a resume turns them off; a run without them stays so)."""
     backend: Literal["c", "warp"] | None = None
     """Physics backend of a simulator task: the MuJoCo C engine (CPU; default) or MuJoCo Warp (--device
     cuda|cpu)."""
     env: list[str] = field(default_factory=list)
     """Task config overrides as KEY=VALUE, e.g. reward=bidexhands obs_layout=thesis variant=outward."""
     cfg: list[str] = field(default_factory=list)
-    """Training config overrides as dotted KEY=VALUE (JSON values), e.g. bc.epochs=5 bc.replay_epochs=2
-    stuck.window=50 curriculum.weight=[0.6] episode_window=64 ppo.mode=reference (see docs/learning.md)."""
+    """Shorthand for the config flags: dotted field names with JSON values, e.g. bc.epochs=5 stuck.window=50
+    curriculum.weight=[0.6] ppo.mode=reference. The same fields and checks; a field goes here or as its flag,
+    not both."""
     console: bool = False
     """Also serve the teacher's console for this run on 127.0.0.1 (its own process; stops with the run)."""
     console_port: int = 8765
     """Port of --console (0: any free port; the URL is printed)."""
+    given: tyro.conf.Suppress[tuple[str, ...]] = ()
+    """The flags given on the command line (`from_args` sets them): what --resume refuses, what --cfg must not
+    repeat, whether --task was given."""
 
-    KEPT_ON_RESUME = ("task", "method", "demos", "replay_demos", "preset", "seed", "num_envs", "on_missing_demos",
-                      "out", "backend", "env", "cfg", "filter")  # a resume takes these from the run dir
+    RESUME_FLAGS = ("--resume", "--iterations", "--progress", "--no-progress", "--log.progress", "--log.no-progress",
+                    "--tensorboard", "--no-tensorboard", "--log.tensorboard", "--log.no-tensorboard", "--device",
+                    "--console", "--no-console", "--console-port")  # all other settings come from the run dir
+
+    @classmethod
+    def from_args(cls, args: list[str], prog: str) -> TrainCmd:
+        """Parse `args` with tyro, the config defaults taken from the --preset in them; note the flags given."""
+        preset = None
+        for i, arg in enumerate(args):  # the last --preset wins, as in tyro
+            if arg == "--preset" and i + 1 < len(args):
+                preset = args[i + 1]
+            elif arg.startswith("--preset="):
+                preset = arg.split("=", 1)[1]
+        default = cls(preset=preset, config=PRESETS[preset]()) if preset in PRESETS else cls()
+        cmd = tyro.cli(cls, args=args, prog=prog, description=cls.__doc__, default=default)
+        cmd.given = tuple(given_flags(args))
+        return cmd
 
     def _resume_config(self) -> tuple[Any, dict[str, Any], Path]:
         assert self.resume is not None
-        given = [n for n in self.KEPT_ON_RESUME if getattr(self, n) not in (None, [])]
-        if self.force:
-            given.append("force")
-        if given:
-            flags = ", ".join("--" + n.replace("_", "-") for n in given)
-            raise DexteachError(f"--resume keeps the run's settings; drop {flags} (only --iterations, --progress, "
-                                "--no-tensorboard and an unchanged --device may go with it)")
+        kept = [flag for flag in self.given if flag not in self.RESUME_FLAGS]
+        if kept:
+            raise DexteachError(f"--resume keeps the run's settings; drop {', '.join(kept)} (only --iterations, "
+                                "--progress, --no-tensorboard and an unchanged --device may go with it)")
         cfg, run = _load_run(self.resume)
-        if self.device is not None and self.device != cfg.device:
-            raise DexteachError(f"--device {self.device} differs from the run's {cfg.device!r}: a resume keeps it")
-        if self.iterations is not None:
-            cfg.iterations = self.iterations
-        cfg.log.progress = self.progress
-        cfg.log.tensorboard = cfg.log.tensorboard and self.tensorboard
+        if "--device" in self.given and self.config.device != cfg.device:
+            raise DexteachError(f"--device {self.config.device} differs from the run's {cfg.device!r}: a resume "
+                                "keeps it")
+        if "--iterations" in self.given:
+            cfg.iterations = self.config.iterations
+        cfg.log.progress = self.config.log.progress
+        cfg.log.tensorboard = cfg.log.tensorboard and self.config.log.tensorboard
         return cfg, run, self.resume
 
     def _config(self) -> tuple[Any, dict[str, Any], Path]:
-        from dexteach.rl.config import PRESETS
+        import copy
+
+        from dexteach.commands.common import parse_overrides
 
         if self.resume is not None:
             return self._resume_config()
-        if not self.task:
+        if "--task" not in self.given:
             raise DexteachError("--task is required (or --resume RUN_DIR)")
-        preset, method = self.preset or "thesis", self.method or "ibc-rl"
-        cfg = PRESETS[preset]()
-        cfg.task, cfg.method = self.task, method
-        for name in ("seed", "iterations", "num_envs", "device"):
-            if getattr(self, name) is not None:
-                setattr(cfg, name, getattr(self, name))
-        if self.on_missing_demos is not None:
-            cfg.curriculum.on_missing_demos = self.on_missing_demos
-        if self.filter is not None:
-            cfg.filter.method = self.filter
-        if self.task != "toy":  # simulator tasks: the thesis preset = Table I's state + noise; backend, overrides
-            from dexteach.commands.sim import _parse_config
-
-            cfg.env_kwargs = {"preset": "thesis" if preset == "thesis" else "default",
-                              "backend": self.backend or "c", **_parse_config(self.env)}
-        cfg.log.progress, cfg.log.tensorboard = self.progress, self.tensorboard
+        by_key = {key: flag for flag, key in config_flags().items() if flag in self.given}
+        twice = [p for p in self.cfg if p.split("=", 1)[0] in by_key]
+        if twice:  # one route per field: its flag or --cfg
+            raise DexteachError("a field given twice: " + ", ".join(f"{by_key[p.split('=', 1)[0]]} and --cfg {p}"
+                                                                   for p in twice) + "; give each field once")
+        cfg = copy.deepcopy(self.config)
+        if cfg.task != "toy":  # simulator tasks: the thesis preset = Table I's state + noise; backend, overrides
+            cfg.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default",
+                              "backend": self.backend or "c", **parse_overrides(self.env)}
         apply_overrides(cfg, self.cfg)
         from dexteach.demos.selector import parse_demo_spec
 
@@ -235,11 +260,11 @@ class TrainCmd:
             if spec is not None and not parse_demo_spec(spec)[0].is_file():  # also for ppo, which ignores them
                 raise DexteachError(f"{flag} {spec}: no such demo file")
         run = {
-            "task": self.task,
+            "task": cfg.task,
             "demos": None if self.demos is None else str(self.demos.resolve()),
             "replay_demos": None if self.replay_demos is None else str(self.replay_demos.resolve()),
         }
-        out = self.out or RUNS_DIR / f"{self.task}__{method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        out = self.out or RUNS_DIR / f"{cfg.task}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
         from dexteach.rl.runio import is_run_dir
 
         if is_run_dir(out) and not self.force:

@@ -1,9 +1,10 @@
 """Typed configuration of the learning engine: one source of defaults, two presets.
 
-Every field has an attribute docstring (tyro shows it as ``--help`` text). The defaults are the IBC-RL thesis
-values (Table II) completed by the reference PPO (Bi-DexHands ``cfg/ppo/config.yaml``); ``thesis()`` returns
-them unchanged, ``small()`` shrinks the networks and the env count for laptops and CI. Hyper-parameters the
-thesis leaves open (n_e, n'_e, N, M, w_p) have documented defaults here:
+Every field has an attribute docstring: tyro turns these dataclasses into ``dexteach train``'s flags (``--seed``,
+``--ppo.learning-rate``, ``--bc.epochs``, ...) and shows the docstrings as their ``--help`` text. The defaults are
+the IBC-RL thesis values (Table II) completed by the reference PPO (Bi-DexHands ``cfg/ppo/config.yaml``);
+``thesis()`` returns them unchanged, ``small()`` shrinks the networks and the env count for laptops and CI.
+Hyper-parameters the thesis leaves open (n_e, n'_e, N, M, w_p) have documented defaults here:
 
 - ``BCConfig.epochs`` (n_e) = 10 and ``BCConfig.replay_epochs`` (n'_e) = 3: few passes, so the actor only
   picks up the general direction of the imperfect demos (eq 17's epoch cap is the anti-overfitting mechanism);
@@ -20,7 +21,9 @@ import math
 import types
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
+
+import tyro
 
 from dexteach.errors import DexteachError
 from dexteach.filters import FilterConfig
@@ -133,7 +136,8 @@ class CurriculumConfig:
     threshold_form: Literal["thesis", "offset"] = "thesis"
     """'thesis': r_thre = w_p r_h as printed (the offset form only where r_h <= 0); 'offset': always
     L + w_p (r_h - L) with L the lowest possible return (the behaviour before issue 9)."""
-    on_missing_demos: Literal["wait", "continue"] = "wait"
+    on_missing_demos: Annotated[Literal["wait", "continue"], tyro.conf.arg(aliases=("--on-missing-demos",))] = \
+        "wait"
     """When a subtask has no demos: 'wait' for teach-cmd add-demos/continue, or 'continue' without BC."""
     bc_scope: Literal["subtask", "whole"] = "subtask"
     """Ablation (Fig. 9): BC at each subtask start on D^i ('subtask', the thesis) or on all demos ('whole')."""
@@ -160,10 +164,11 @@ class StuckConfig:
 class LogConfig:
     """Progress bar, TensorBoard and checkpoint cadence."""
 
-    progress: bool = True
+    progress: Annotated[bool, tyro.conf.arg(aliases=("--progress",))] = True
     """Show a tqdm progress bar (iteration, steps/s, mean reward, subtask)."""
-    tensorboard: bool = True
-    """Write TensorBoard scalars to RUN_DIR/tb."""
+    tensorboard: Annotated[bool, tyro.conf.arg(aliases=("--tensorboard",))] = True
+    """Write TensorBoard scalars to RUN_DIR/tb (--no-tensorboard on a resume turns them off; a run without them
+    stays so)."""
     save_interval: int = 50
     """Write RUN_DIR/checkpoint.pt every this many iterations (and at the end)."""
     poll_seconds: float = 0.5
@@ -175,7 +180,8 @@ class TrainConfig:
     """Everything a training run needs besides the env and the demos."""
 
     task: str = "toy"
-    """Task name (checked against the demos' task)."""
+    """Task name ('toy': the built-in toy env; checked against the demos' task). `dexteach train` needs it
+    unless --resume."""
     method: Method = "ibc-rl"
     """'ppo' (no demos), 'warm-start' (BC on all demos, then PPO) or 'ibc-rl' (subtasks, BC, replay)."""
     seed: int = 0
@@ -190,14 +196,12 @@ class TrainConfig:
     """Intra-op torch threads; 0 = auto: 1 for actors under 1 M parameters (the small preset: as fast alone and
     robust when cores are shared, see BENCHMARKS.md "Shared cores"), else every core this process may use."""
     rollout_threads: int = 0
-    """Torch threads for policy inference during the rollout; 0 = auto: 1 for actors under 1 M parameters
-    (two OpenMP threads spinning between small matmuls slow the physics threads that follow: the small preset's
-    rollout took 0.08 s instead of 0.11-0.13 s with 1), else ``torch_threads`` (the thesis nets' inference is
-    1.25x slower on one thread)."""
+    """Torch threads of the rollout's policy inference; 0 = auto: 1 for actors under 1 M parameters, else
+    ``torch_threads`` (why: BENCHMARKS.md "Training loop vs its floors")."""
     episode_window: int = 100
     """N: number of recent episode returns in R_e whose mean is r_bar (eq 18)."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments for the env factory."""
+    env_kwargs: tyro.conf.Suppress[dict[str, Any]] = field(default_factory=dict)
+    """Extra keyword arguments for the env factory (on the CLI: ``--env KEY=VALUE``, ``--backend``)."""
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     bc: BCConfig = field(default_factory=BCConfig)
