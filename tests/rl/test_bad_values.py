@@ -85,9 +85,14 @@ def generated_cases() -> list[str]:
 CASES = generated_cases()
 
 
+FLAGS = {"method": ["--method", "ppo"], "num_envs": ["--num-envs", "8"], "iterations": ["--iterations", "1"],
+         "log.progress": ["--no-progress"], "log.tensorboard": ["--no-tensorboard"]}
+
+
 def _train_argv(out, pair: str) -> list[str]:
-    return ["train", "--task", "toy", "--method", "ppo", "--preset", "small", "--num-envs", "8", "--iterations",
-            "1", "--no-progress", "--no-tensorboard", "--out", str(out), "--cfg", pair]
+    """A tiny toy run with `pair` as --cfg; a field goes either as a flag or in --cfg, so its flag is left out."""
+    flags = [a for key, given in FLAGS.items() if key != pair.split("=", 1)[0] for a in given]
+    return ["train", "--task", "toy", "--preset", "small", *flags, "--out", str(out), "--cfg", pair]
 
 
 def test_generated_cases_cover_every_field():

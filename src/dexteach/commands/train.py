@@ -67,6 +67,8 @@ def config_flags(cls: type = TrainConfig, prefix: str = "") -> dict[str, str]:
     for f in dataclasses.fields(cls):
         hint, key = hints[f.name], prefix + f.name
         base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
+        if tyro.conf.Suppress in getattr(hint, "__metadata__", ()):  # env_kwargs: --env and --backend fill it
+            continue
         if dataclasses.is_dataclass(base):
             out |= config_flags(base, key + ".")
             continue
