@@ -172,3 +172,12 @@ def test_from_args_records_the_given_flags():
     assert cmd.given == ("--task", "--preset", "--ppo.lam", "--num-envs")
     assert cmd.config.ppo.lam == 0.9 and cmd.config.num_envs == 4 and cmd.config.policy.actor_hidden == (256,) * 2 \
         + (128,)
+
+
+def test_plot_command_lives_in_its_own_module(toy_run, tmp_path, capsys):
+    from dexteach.cli import COMMANDS
+
+    assert COMMANDS["plot"] == "dexteach.commands.plot:PlotCmd"
+    out = tmp_path / "curve.png"
+    assert main(["plot", str(toy_run), "--out", str(out), "--metric", "steps_per_s"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"wrote {out}" in capsys.readouterr().out
