@@ -74,10 +74,16 @@ def config_flags(cls: type = TrainConfig, prefix: str = "") -> dict[str, str]:
             continue
         names = ["--" + key.replace("_", "-")]
         names += [a for m in getattr(hint, "__metadata__", ()) for a in getattr(m, "aliases", None) or ()]
-        if base is bool:  # tyro's --no-X form: --no-progress, --log.no-progress
-            names += ["--" + "".join(n[2:].rpartition(".")[:2]) + "no-" + n[2:].rpartition(".")[2] for n in names]
+        if base is bool:
+            names += [_negated(n) for n in names]
         out |= dict.fromkeys(names, key)
     return out
+
+
+def _negated(flag: str) -> str:
+    """The off switch tyro gives a bool flag: --progress -> --no-progress, --log.progress -> --log.no-progress."""
+    head, dot, name = flag[2:].rpartition(".")
+    return f"--{head}{dot}no-{name}"
 
 
 def given_flags(args: list[str]) -> list[str]:
