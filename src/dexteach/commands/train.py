@@ -134,13 +134,6 @@ def prepare_run_demos(demos: Any, spec: str, cfg: Any, where: str) -> tuple[Any,
     return demos, info
 
 
-def _load_run(run_dir: Path) -> tuple[Any, dict[str, Any]]:
-    """`dexteach.rl.run.load_run` (imported on use: the CLI starts without torch)."""
-    from dexteach.rl.run import load_run
-
-    return load_run(run_dir)
-
-
 @dataclass
 class TrainCmd:
     """Train a policy with ppo, warm-start (BC then PPO) or ibc-rl (subtasks + BC + active replay).
@@ -206,7 +199,9 @@ class TrainCmd:
         if kept:
             raise DexteachError(f"--resume keeps the run's settings; drop {', '.join(kept)} (only --iterations, "
                                 "--progress, --no-tensorboard and an unchanged --device may go with it)")
-        cfg, run = _load_run(self.resume)
+        from dexteach.rl.run import load_run  # imported on use: the CLI starts without torch
+
+        cfg, run = load_run(self.resume)
         if "--device" in self.given and self.config.device != cfg.device:
             raise DexteachError(f"--device {self.config.device} differs from the run's {cfg.device!r}: a resume "
                                 "keeps it")
