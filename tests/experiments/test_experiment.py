@@ -228,6 +228,8 @@ BASE = 'seeds = 1\niterations = 2\nnum_envs = 4\n'
          "unknown config key 'rewrd'"),
         ('tasks = ["toy"]\nmethods = ["ibc-rl"]\n' + BASE, "needs demos"),
         ('tasks = ["toy"]\n' + BASE + '[arms.a]\nmethod = "ppo"\nlr = 1\n', "[arms.a]: unknown key 'lr'"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\n' + BASE + '[resources]\nnum_cpus = 4096\n',
+         "a trial asks for 4096 CPUs"),
     ],
 )
 def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):
@@ -268,3 +270,23 @@ def test_core_imports_without_ray_and_run_says_how_to_install_it(tmp_path):
     err = [line for line in proc.stderr.splitlines() if line.startswith("dexteach")]
     assert err == [line for line in err if "needs Ray: pip install 'dexteach[cluster]'" in line] and len(err) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_cluster_without_a_node_that_fits_is_said(capsys):
+    from dexteach.experiments.runner import _warn_if_no_node_fits
+
+    class FakeRay:
+        def __init__(self, nodes):
+            self._nodes = nodes
+
+        def nodes(self):
+            return self._nodes
+
+    small = {"Alive": True, "Resources": {"CPU": 2.0}}
+    big_dead = {"Alive": False, "Resources": {"CPU": 64.0, "GPU": 1.0}}
+    _warn_if_no_node_fits(FakeRay([small, big_dead]), 4, 0.0)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no node of the cluster has 4 CPUs" in err and "largest: 2 CPUs" in err
+    _warn_if_no_node_fits(FakeRay([small, {"Alive": True, "Resources": {"CPU": 8.0, "GPU": 1.0}}]), 4, 1.0)
+    _warn_if_no_node_fits(FakeRay([small]), 2, 0.0)
+    assert capsys.readouterr().err == ""

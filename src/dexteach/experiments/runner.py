@@ -55,6 +55,15 @@ def _usable_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _warn_if_no_node_fits(ray: Any, cpus: int, gpus: float) -> None:
+    """One line when no live node of the cluster can take a trial (Ray then waits, e.g. for its autoscaler)."""
+    nodes = [n.get("Resources", {}) for n in ray.nodes() if n.get("Alive")]
+    if not any(r.get("CPU", 0) >= cpus and r.get("GPU", 0) >= gpus for r in nodes):
+        most = max((r.get("CPU", 0) for r in nodes), default=0)
+        print(f"warning: no node of the cluster has {cpus} CPUs and {gpus:g} GPUs for a trial (largest: "
+              f"{most:g} CPUs); trials wait until the cluster grows", file=sys.stderr, flush=True)
+
+
 def prepare(spec: Spec) -> None:
     """Run each prepare step whose output is missing (in order, per task when it names ``{task}``)."""
     for step in spec.prepare:
@@ -146,6 +155,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     """Run every unfinished trial of `spec` into `out`; return 0 when all are done, 1 if any failed."""
     for t in spec.trials:
         check_identity(t, out / t.key)
+    if address is None and spec.resources.num_cpus > _usable_cpus():  # Ray would queue it forever
+        raise DexteachError(f"a trial asks for {spec.resources.num_cpus} CPUs ([resources] num_cpus) but this "
+                            f"machine lets the run use {_usable_cpus()}: lower num_cpus, or use a cluster (--address)")
     ray = None
     if any(trial_state(out / t.key, t.iterations) != "done" for t in spec.trials):
         ray = import_ray()  # before anything is written or prepared
@@ -168,6 +180,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     threads = spec.resources.num_cpus
     if address:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        _warn_if_no_node_fits(ray, threads, spec.resources.num_gpus)
     else:
         # address="local": always a fresh local instance, never one a `ray start` left behind
         ray.init(address="local", num_cpus=_usable_cpus(), include_dashboard=False, log_to_driver=False)
