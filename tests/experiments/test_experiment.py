@@ -290,3 +290,49 @@ def test_cluster_without_a_node_that_fits_is_said(capsys):
     _warn_if_no_node_fits(FakeRay([small, {"Alive": True, "Resources": {"CPU": 8.0, "GPU": 1.0}}]), 4, 1.0)
     _warn_if_no_node_fits(FakeRay([small]), 2, 0.0)
     assert capsys.readouterr().err == ""
+
+
+ONLY = """
+tasks = ["toy"]
+methods = ["warm-start"]
+seeds = 2
+iterations = 2
+num_envs = 4
+demos = "{root}/toy.npz"
+cfg = {{ ppo = {{ num_steps = 16 }} }}
+[resources]
+num_cpus = 1
+max_retries = 0
+"""
+
+
+def test_only_runs_the_selected_trials_and_a_full_rerun_does_the_rest(tmp_path):
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    spec, out = tmp_path / "only.toml", tmp_path / "out"
+    spec.write_text(ONLY.format(root=tmp_path))
+    proc = cli("experiment", "run", spec, "--out", out, "--only", "method=warm-start", "seed=1")
+    assert proc.returncode == 0, proc.stderr
+    assert "2 trials, 0 already done, 1 to run, 1 left out by --only" in proc.stderr
+    assert sorted(p.parent.relative_to(out).as_posix() for p in out.rglob("done.json")) == ["toy/warm-start/seed1"]
+    first = (out / "toy/warm-start/seed1/done.json").stat().st_mtime_ns
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 trials, 1 already done, 1 to run" in proc.stderr
+    assert len(list(out.rglob("done.json"))) == 2
+    assert (out / "toy/warm-start/seed1/done.json").stat().st_mtime_ns == first
+
+
+@pytest.mark.parametrize("only, message", [
+    (["colour=red"], "expected task=..., method=..."),
+    (["seed"], "expected task=..., method=..."),
+    (["method=dqn"], "matches no trial"),
+    (["method=warm-start", "seed=7"], "matches no trial"),
+])
+def test_only_bad_filters_are_one_line(tmp_path, capsys, only, message):
+    spec = tmp_path / "only.toml"
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    spec.write_text(ONLY.format(root=tmp_path))
+    assert main(["experiment", "run", str(spec), "--out", str(tmp_path / "out"), "--only", *only]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    assert not (tmp_path / "out").exists()

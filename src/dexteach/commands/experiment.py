@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -25,6 +25,9 @@ class ExperimentRunCmd:
     """At most this many trials at once (default: as many as Ray can place)."""
     preset: Literal["small", "thesis"] | None = None
     """Override the spec's preset; its [by_preset.<preset>] table sets the budgets."""
+    only: list[str] = field(default_factory=list)
+    """Run only some trials, e.g. method=ibc-rl seed=0,1 (keys task, method or group, seed; filters combine); the
+    others are left as they are and a later run without --only does them."""
 
     def run(self) -> int:
         """Validate the spec, run the prepare steps, run the trials; exit 1 if any trial failed."""
@@ -35,7 +38,7 @@ class ExperimentRunCmd:
             raise DexteachError("--max-parallel must be >= 1")
         spec = load_spec(self.spec, self.preset)
         out = self.out or Path("results") / f"{spec.name}-{spec.preset}"
-        return run_experiment(spec, out, self.address, self.max_parallel)
+        return run_experiment(spec, out, self.address, self.max_parallel, only=self.only)
 
 
 @dataclass

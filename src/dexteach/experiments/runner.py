@@ -150,16 +150,33 @@ class _Progress:
         self.bar.close()
 
 
+def select_trials(trials: list[Trial], only: list[str]) -> set[str]:
+    """Keys of the trials every ``KEY=V1,V2`` filter of `only` admits (keys: task, group or method, seed)."""
+    keep = {t.key for t in trials}
+    for item in only:
+        key, sep, values = item.partition("=")
+        key = {"method": "group"}.get(key.strip(), key.strip())
+        if not sep or key not in ("task", "group", "seed") or not values.strip():
+            raise DexteachError(f"--only {item!r}: expected task=..., method=... (or group=...) or seed=..., "
+                                "values separated by commas")
+        wanted = {v.strip() for v in values.split(",")}
+        keep &= {t.key for t in trials if str(getattr(t, key)) in wanted}
+    if not keep:
+        raise DexteachError(f"--only {' '.join(only)} matches no trial of the spec")
+    return keep
+
+
 def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parallel: int | None = None,
-                   poll_s: float = 1.0) -> int:
-    """Run every unfinished trial of `spec` into `out`; return 0 when all are done, 1 if any failed."""
+                   poll_s: float = 1.0, only: list[str] | None = None) -> int:
+    """Run the unfinished trials `only` selects (default: all) into `out`; 0 when done, 1 if any failed."""
+    chosen = select_trials(spec.trials, only) if only else {t.key for t in spec.trials}
     for t in spec.trials:
         check_identity(t, out / t.key)
     if address is None and spec.resources.num_cpus > _usable_cpus():  # Ray would queue it forever
         raise DexteachError(f"a trial asks for {spec.resources.num_cpus} CPUs ([resources] num_cpus) but this "
                             f"machine lets the run use {_usable_cpus()}: lower num_cpus, or use a cluster (--address)")
     ray = None
-    if any(trial_state(out / t.key, t.iterations) != "done" for t in spec.trials):
+    if any(trial_state(out / t.key, t.iterations) != "done" for t in spec.trials if t.key in chosen):
         ray = import_ray()  # before anything is written or prepared
     out.mkdir(parents=True, exist_ok=True)
     lock = (out / ".runner.lock").open("w")
@@ -170,9 +187,10 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     prepare(spec)
     write_experiment(spec, out)
     states = {t.key: trial_state(out / t.key, t.iterations) for t in spec.trials}
-    todo = [t for t in spec.trials if states[t.key] != "done"]
-    skipped = len(spec.trials) - len(todo)
-    print(f"experiment {spec.name}: {len(spec.trials)} trials, {skipped} already done, {len(todo)} to run "
+    todo = [t for t in spec.trials if states[t.key] != "done" and t.key in chosen]
+    skipped = sum(states[k] == "done" for k in chosen)
+    left = "" if len(chosen) == len(spec.trials) else f", {len(spec.trials) - len(chosen)} left out by --only"
+    print(f"experiment {spec.name}: {len(spec.trials)} trials, {skipped} already done, {len(todo)} to run{left} "
           f"-> {out}", file=sys.stderr, flush=True)
     if not todo:
         return 0
@@ -187,10 +205,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     task = ray.remote(run_trial).options(num_cpus=threads, num_gpus=spec.resources.num_gpus,
                                          max_retries=spec.resources.max_retries, retry_exceptions=True)
     cap = max_parallel or len(todo)
-    progress = _Progress(spec.trials, out, states)
-    for t in spec.trials:
-        if states[t.key] != "done":
-            progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
+    progress = _Progress([t for t in spec.trials if t.key in chosen], out, {k: states[k] for k in chosen})
+    for t in todo:
+        progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
     pending, refs, failed, cwd = list(todo), {}, 0, os.getcwd()
     try:
         while pending or refs:
