@@ -188,8 +188,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     write_experiment(spec, out)
     states = {t.key: trial_state(out / t.key, t.iterations) for t in spec.trials}
     todo = [t for t in spec.trials if states[t.key] != "done" and t.key in chosen]
-    skipped = sum(states[k] == "done" for k in chosen)
-    left = "" if len(chosen) == len(spec.trials) else f", {len(spec.trials) - len(chosen)} left out by --only"
+    skipped = sum(s == "done" for s in states.values())
+    unchosen = sum(states[t.key] != "done" and t.key not in chosen for t in spec.trials)
+    left = f", {unchosen} left out by --only" if unchosen else ""
     print(f"experiment {spec.name}: {len(spec.trials)} trials, {skipped} already done, {len(todo)} to run{left} "
           f"-> {out}", file=sys.stderr, flush=True)
     if not todo:
