@@ -292,18 +292,9 @@ def test_cluster_without_a_node_that_fits_is_said(capsys):
     assert capsys.readouterr().err == ""
 
 
-ONLY = """
-tasks = ["toy"]
-methods = ["warm-start"]
-seeds = 2
-iterations = 2
-num_envs = 4
-demos = "{root}/toy.npz"
-cfg = {{ ppo = {{ num_steps = 16 }} }}
-[resources]
-num_cpus = 1
-max_retries = 0
-"""
+# two toy trials (warm-start, seeds 0 and 1) at a tiny budget
+ONLY = ('tasks = ["toy"]\nmethods = ["warm-start"]\nseeds = 2\niterations = 2\nnum_envs = 4\ndemos = "{root}/toy.npz"\n'
+        'cfg = {{ ppo = {{ num_steps = 16 }} }}\n[resources]\nnum_cpus = 1\nmax_retries = 0\n')
 
 
 def test_only_runs_the_selected_trials_and_a_full_rerun_does_the_rest(tmp_path):
