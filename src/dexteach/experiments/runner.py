@@ -170,13 +170,14 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
                    poll_s: float = 1.0, only: list[str] | None = None) -> int:
     """Run the unfinished trials `only` selects (default: all) into `out`; 0 when done, 1 if any failed."""
     chosen = select_trials(spec.trials, only) if only else {t.key for t in spec.trials}
+    selected = [t for t in spec.trials if t.key in chosen]
     for t in spec.trials:
         check_identity(t, out / t.key)
     if address is None and spec.resources.num_cpus > _usable_cpus():  # Ray would queue it forever
         raise DexteachError(f"a trial asks for {spec.resources.num_cpus} CPUs ([resources] num_cpus) but this "
                             f"machine lets the run use {_usable_cpus()}: lower num_cpus, or use a cluster (--address)")
     ray = None
-    if any(trial_state(out / t.key, t.iterations) != "done" for t in spec.trials if t.key in chosen):
+    if any(trial_state(out / t.key, t.iterations) != "done" for t in selected):
         ray = import_ray()  # before anything is written or prepared
     out.mkdir(parents=True, exist_ok=True)
     lock = (out / ".runner.lock").open("w")
@@ -187,7 +188,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     prepare(spec)
     write_experiment(spec, out)
     states = {t.key: trial_state(out / t.key, t.iterations) for t in spec.trials}
-    todo = [t for t in spec.trials if states[t.key] != "done" and t.key in chosen]
+    todo = [t for t in selected if states[t.key] != "done"]
     skipped = sum(s == "done" for s in states.values())
     unchosen = sum(states[t.key] != "done" and t.key not in chosen for t in spec.trials)
     left = f", {unchosen} left out by --only" if unchosen else ""
@@ -206,7 +207,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     task = ray.remote(run_trial).options(num_cpus=threads, num_gpus=spec.resources.num_gpus,
                                          max_retries=spec.resources.max_retries, retry_exceptions=True)
     cap = max_parallel or len(todo)
-    progress = _Progress([t for t in spec.trials if t.key in chosen], out, {k: states[k] for k in chosen})
+    progress = _Progress(selected, out, {t.key: states[t.key] for t in selected})
     for t in todo:
         progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
     pending, refs, failed, cwd = list(todo), {}, 0, os.getcwd()
