@@ -48,10 +48,10 @@ def test_fields_are_live_float32_views(warp_env, c_env):
         t = wb.field(f)
         assert t.dtype == torch.float32 and t.shape == cb.field(f).shape, f
     qpos = wb.field("qpos")
-    assert qpos.data_ptr() == wb._d.qpos.ptr  # zero-copy
+    assert qpos.data_ptr() == wb.warp_array("qpos").ptr  # zero-copy
     before = wb.get_state()
     qpos[0, 0] += 0.25
-    assert float(wp.to_torch(wb._d.qpos)[0, 0]) == pytest.approx(before["qpos"][0, 0] + 0.25)
+    assert float(wp.to_torch(wb.warp_array("qpos"))[0, 0]) == pytest.approx(before["qpos"][0, 0] + 0.25)
     wb.set_state(before)
     assert np.array_equal(wb.get_state()["qpos"], before["qpos"])  # get_state is a copy, set_state restores
 
@@ -134,9 +134,8 @@ def test_cpu_graph_capture_is_bit_identical(contact_free, warp_env, c_states):
 
 
 def _obs_and_reward(env):
-    src = env._source()
-    q = env._quantities(src)
-    obs = env._observe_clean(src, q)
+    q = env.quantities()
+    obs = env.clean_observation()
     terms = env.reward_terms(q)
     return obs, {k: v.float() for k, v in terms.items()}, env.success(q), env.failure(q), env.reach_done(q)
 
@@ -182,7 +181,7 @@ def test_obs_after_each_engines_forward(warp_env, c_env, c_states):
 def test_reset_matches_c_and_masked_resets(warp_env, c_env):
     ow, oc = warp_env.reset(), c_env.reset()
     torch.testing.assert_close(ow, oc, atol=1e-4, rtol=0)  # start state: kinematics + the settled forces
-    home = warp_env._home_rows
+    home, home_obs = warp_env.start_state()
     assert home["qpos"].dtype == np.float32
     # finish episodes of envs 1 and 3 through the step path: the masked reset writes the start state on the device
     warp_env.max_episode_steps = 4
@@ -198,7 +197,7 @@ def test_reset_matches_c_and_masked_resets(warp_env, c_env):
     qpos = warp_env.backend.field("qpos")
     for i in range(NUM_ENVS):
         assert np.array_equal(qpos[i].numpy(), home["qpos"]) is done[i]
-    assert torch.equal(obs[[1, 3]], warp_env._home_obs.expand(2, -1))
+    assert torch.equal(obs[[1, 3]], home_obs.expand(2, -1))
     assert warp_env.episode_step.tolist() == [2 if not d else 0 for d in done]
     assert not torch.equal(info["final_obs"][1], obs[1])
     assert info["overflow"].dtype == torch.bool and not bool(info["overflow"].any())
@@ -230,7 +229,7 @@ def test_overflow_is_detected_counted_and_reset(warp_cache, monkeypatch):
     assert info["overflow"].tolist() == [True, True]
     assert trunc.all() and not term.any() and (rew == 0).all()
     assert env.episode_step.tolist() == [0, 0]  # the affected envs were reset
-    assert np.array_equal(env.backend.field("qpos").numpy(), np.stack([env._home_rows["qpos"]] * 2))
+    assert np.array_equal(env.backend.field("qpos").numpy(), np.stack([env.start_state()[0]["qpos"]] * 2))
     assert int(env.backend.overflow_total) == 2
 
 

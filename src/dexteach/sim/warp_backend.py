@@ -275,6 +275,12 @@ class WarpBackend:
         return d
 
     # ---- introspection ------------------------------------------------------------------------------------------
+    def warp_array(self, name: str) -> wp.array:
+        """The MuJoCo Warp data array behind ``field(name)`` (same memory), for Warp kernels and zero-copy checks."""
+        if name not in self._views:
+            raise KeyError(f"no field {name!r}; fields: {', '.join(self._views)}")
+        return getattr(self._d, name)
+
     def contact_stats(self) -> dict[str, int]:
         """Pool use of the last step (host sync): contacts in the pool, most constraint rows in one world."""
         nacon = int(wp.to_torch(self._d.nacon)[0])

@@ -429,6 +429,20 @@ class BimanualTask(ABC):
         with single_thread():
             return self._quantities(self._source())
 
+    def clean_observation(self) -> torch.Tensor:
+        """The observation of the backend's current fields without noise (N, obs_dim), without stepping.
+
+        `observation` is what the last step returned (noise included); this recomputes it from the fields, so
+        two backends given the same fields can be compared.
+        """
+        with single_thread():
+            src = self._source()
+            return self._observe_clean(src, self._quantities(src))
+
+    def start_state(self) -> tuple[dict[str, np.ndarray], torch.Tensor]:
+        """Copies of the start state every reset writes: the state rows (backend dtype) and its clean observation."""
+        return {k: v.copy() for k, v in self._home_rows.items()}, self._home_obs.clone()
+
     # ---- the action map and one env's noise state (public: the demo recorder and the benches use them) -------
     @property
     def force_scale(self) -> float:
