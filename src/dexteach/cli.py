@@ -4,12 +4,14 @@ Every leaf command is a typed dataclass (fields with docstrings) whose ``run()``
 dataclass into the command's flags and ``--help`` (a command with a ``from_args(args, prog)`` classmethod calls
 tyro itself: ``train``, whose defaults depend on ``--preset``). Commands are registered by their words
 (``"bench sim"``, ``"demos record"``); the dispatcher picks the longest matching word sequence. A `DexteachError`
-(or a missing file) becomes one line on stderr and exit status 2.
+(or a missing file) becomes one line on stderr and exit status 2; output cut short by a closed pipe
+(``dexteach experiment status DIR | head``) ends quietly with the shell's status for SIGPIPE, 141.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from dexteach.errors import DexteachError
@@ -86,7 +88,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"dexteach {words}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _closed_pipe()
+    try:
+        sys.stdout.flush()  # what is still buffered may meet the closed pipe only here
+    except BrokenPipeError:
+        return _closed_pipe()
     return int(result or 0)
+
+
+def _closed_pipe() -> int:
+    """The reader of stdout went away: point stdout at devnull so the exit flush cannot raise again."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
 
 
 if __name__ == "__main__":

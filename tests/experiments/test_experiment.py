@@ -103,6 +103,17 @@ def test_status_table_from_files(grid):
     assert lines[-1] == "4 done (of 4)"
 
 
+def test_status_into_a_closed_pipe_ends_quietly(grid):
+    """`dexteach experiment status DIR | head -0`: no traceback, the shell's SIGPIPE status."""
+    _, _, out, _, _ = grid
+    proc = subprocess.Popen([sys.executable, "-m", "dexteach.cli", "experiment", "status", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before anything is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
 def test_report_renders_figure_and_table(grid, tmp_path):
     _, _, out, _, _ = grid
     assert main(["experiment", "report", str(out), "--out", str(tmp_path / "rep")]) == 0
