@@ -50,6 +50,35 @@ def test_evaluate_counts_what_a_hand_rollout_sees():
     assert got.success_rate == 0.0
 
 
+class _FastAndSlow:
+    """Env 0's episodes end after 1 step with reward 0; env 1's after 4 steps with reward 1 a step, a success."""
+
+    num_envs, device, max_episode_steps, reward_range = 2, torch.device("cpu"), 4, (0.0, 1.0)
+
+    def reset(self):
+        self.t = torch.zeros(2)
+        return torch.zeros(2, 1)
+
+    def step(self, actions):
+        self.t += 1
+        done = self.t >= torch.tensor([1.0, 4.0])
+        self.t[done] = 0
+        success = done & torch.tensor([False, True])
+        return torch.zeros(2, 1), torch.tensor([0.0, 1.0]), done, torch.zeros(2, dtype=torch.bool), {"success": success}
+
+
+@pytest.mark.parametrize(("episodes", "returns", "lengths"), [
+    (2, [0.0, 4.0], [1.0, 4.0]),  # one episode per env: the first two to finish would be env 0's, mean 0
+    (3, [0.0, 0.0, 4.0], [1.0, 1.0, 4.0]),  # 3 over 2 envs: env 0 gives two, env 1 one
+    (1, [0.0], [1.0]),
+])
+def test_evaluate_takes_each_envs_first_episodes_not_the_fastest(episodes, returns, lengths):
+    got = evaluate(_FastAndSlow(), lambda o: torch.zeros(o.shape[0], 1), episodes=episodes)
+    assert got.returns == returns and got.lengths == lengths
+    assert got.success_rate == pytest.approx(returns.count(4.0) / episodes)
+    assert got.normalised_return == pytest.approx(sum(r / n for r, n in zip(returns, lengths, strict=True)) / episodes)
+
+
 def test_evaluate_a_real_task():
     from dexteach import make_vec
 

@@ -138,23 +138,33 @@ class Evaluation:
 
 
 def evaluate(env: VecEnv, act: Act, episodes: int) -> Evaluation:
-    """Roll `act` in `env` from a reset until `episodes` episodes finish (at most 100 episode lengths)."""
-    rets: list[float] = []
-    lens: list[float] = []
-    succ: list[float] = []
-    ep_ret = torch.zeros(env.num_envs, device=env.device)
-    ep_len = torch.zeros(env.num_envs, device=env.device)
+    """Roll `act` in `env` from a reset until `episodes` episodes finish (at most 100 episode lengths).
+
+    Each env gives a fixed number of its first episodes (``episodes`` split over the envs, the first ones one
+    more), so episodes that end early do not crowd out long ones: taking the first N episodes to finish would
+    favour envs that fail (or succeed) fast. Episodes are listed env by env, in the order each env ran them.
+    """
+    n = env.num_envs
+    quota = torch.full((n,), episodes // n, dtype=torch.long, device=env.device)
+    quota[: episodes % n] += 1
+    taken = torch.zeros(n, dtype=torch.long, device=env.device)
+    per_env: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]
+    ep_ret = torch.zeros(n, device=env.device)
+    ep_len = torch.zeros(n, device=env.device)
     obs = env.reset()
     with torch.inference_mode():
         for _ in range(100 * env.max_episode_steps):
             obs, rew, term, trunc, info = env.step(act(obs))
             ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
             if bool(done.any()):
-                rets += ep_ret[done].tolist()
-                lens += ep_len[done].tolist()
-                succ += info["success"][done].float().tolist()
+                keep = done & (taken < quota)
+                for i, r, n_, s in zip(keep.nonzero().flatten().tolist(), ep_ret[keep].tolist(),
+                                       ep_len[keep].tolist(), info["success"][keep].float().tolist(), strict=True):
+                    per_env[i].append((r, n_, s))
+                taken += keep.long()
                 ep_ret, ep_len = ep_ret.masked_fill(done, 0.0), ep_len.masked_fill(done, 0.0)
-            if len(rets) >= episodes:
-                break
-    rets, lens, succ = rets[:episodes], lens[:episodes], succ[:episodes]
+                if bool((taken >= quota).all()):
+                    break
+    rows = [row for env_rows in per_env for row in env_rows]
+    rets, lens, succ = ([r[k] for r in rows] for k in range(3))
     return Evaluation(rets, lens, succ, normalised_return(rets, lens, env.reward_range))
