@@ -77,3 +77,23 @@ def test_unfinished_trials_are_left_out_and_counted(tmp_path):
     part, _ = task_stats(tmp_path, exp, "open_scissors")
     ppo_full, ppo_part = (next(g for g in gs if g.name == "ppo") for gs in (full, part))
     assert len(ppo_part.curves) == len(ppo_full.curves) - 1 and ppo_part.unfinished == 1
+
+
+def _arm(name, finals):
+    from dexteach.experiments.report import GroupStats
+
+    return GroupStats(name, name, [], finals, {0.5: [], 0.8: []})
+
+
+def test_fig11_verdict_checks_the_order_and_the_spread():
+    from dexteach.experiments.report import compare_ablation
+
+    # six: mean 0.51, std 0.01; one: mean 0.50, std 0.10 -> both parts of "better and varies less" hold
+    note = compare_ablation("fig11", "open_scissors", [_arm("six", [0.50, 0.52]), _arm("one", [0.40, 0.60])])
+    assert "final six 0.510, one 0.500: agrees (in that order)." in note
+    assert "Verdict on the spread: std of the final values over seeds: six 0.010, one 0.100: agrees." in note
+    note = compare_ablation("fig11", "open_scissors", [_arm("six", [0.3, 0.7]), _arm("one", [0.6, 0.62])])
+    assert "differs (not in that order)." in note and "six 0.200, one 0.010: differs." in note
+    note = compare_ablation("fig11", "open_scissors", [_arm("six", [0.5]), _arm("one", [0.4, 0.6])])
+    assert "spread: cannot be checked: an arm has fewer than 2 finished seeds." in note
+    assert "spread" not in compare_ablation("fig10", "open_scissors", [_arm(f"n{k}", [0.5, 0.6]) for k in range(4)])

@@ -183,7 +183,7 @@ def plot(out_png: Path, title: str, panels: dict[str, list[GroupStats]]) -> Path
         ax.legend(fontsize=8, loc="upper left")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.suptitle(f"{title} (dotted: subtask switches, ticks: demo replays)", fontsize=10)
+    fig.suptitle(f"{title}\n(dotted: subtask switches, ticks: demo replays)", fontsize=10)  # 2 lines: fits 1 panel
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_png.with_name(f".{out_png.name}.tmp.png")
@@ -250,8 +250,19 @@ def _order(by: dict[str, GroupStats], names: list[str]) -> str:
     return f"final {shown}: " + ("agrees (in that order)." if ok else "differs (not in that order).")
 
 
+def _spread(by: dict[str, GroupStats], steadier: str, other: str) -> str:
+    """Whether arm `steadier` varies less over seeds than `other`: std of the final values."""
+    a, b = by[steadier].finals, by[other].finals
+    if len(a) < 2 or len(b) < 2:
+        return "cannot be checked: an arm has fewer than 2 finished seeds."
+    sa, sb = float(np.std(a)), float(np.std(b))
+    shown = f"std of the final values over seeds: {by[steadier].label} {sa:.3f}, {by[other].label} {sb:.3f}"
+    return f"{shown}: " + ("agrees." if sa < sb else "differs.")
+
+
 # The thesis's statements about the ablations (Sec. V.B), keyed by spec name: (claim, the arms whose final
-# normalised return should come in decreasing order).
+# normalised return should come in decreasing order); STEADIER: the arm it says varies less, and the other one.
+STEADIER = {"fig11": ("six", "one")}
 ABLATION_CLAIMS = {
     "fig9": ("Fig. 9: subtask demos (switch after 300) end above a warm start on entire-task demos.",
              ["subtask", "warm_whole"]),
@@ -271,7 +282,10 @@ def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | No
     by = {g.name: g for g in groups}
     if not all(n in by for n in names):
         return None
-    return f"**{task}**. Thesis {claim} Verdict on final normalised return: {_order(by, names)}"
+    note = f"**{task}**. Thesis {claim} Verdict on final normalised return: {_order(by, names)}"
+    if name in STEADIER:
+        note += " Verdict on the spread: " + _spread(by, *STEADIER[name])
+    return note
 
 
 def _num(x: float) -> str:
@@ -327,7 +341,8 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
                   "presets or budgets compare only as ratios. The verdicts use a fixed rule: faster = ratio of "
                   "mean iterations to 80 % <= 0.75; little early gain = ratio at 50 % >= 0.75; only IBC-RL "
                   "learns = every IBC-RL seed reaches 50 % and not every PPO seed does; ablations: the arms' "
-                  "mean final values come in the stated order.", ""]
+                  "mean final values come in the stated order, and where the thesis says an arm varies less, "
+                  "its final values have the smaller std over seeds.", ""]
         lines += [n + "\n" for n in notes]
     md = report_dir / "report.md"
     tmp = md.with_name(".report.md.tmp")
