@@ -63,10 +63,17 @@ def test_sigkill_of_synth_keeps_finished_demos_and_next_start_cleans_tmp(tmp_pat
     assert not list(tmp_path.glob(f".{out.name}.*.tmp"))  # nothing of our own left behind
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """``preexec_fn``: Ctrl-C's default disposition. A shell starts background jobs with SIGINT ignored and
+    children inherit that (Python then installs no KeyboardInterrupt handler), so a suite run with ``&`` would
+    otherwise send this test's SIGINT into the void."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_sigint_of_record_keeps_both_episodes(tmp_path):
     out = tmp_path / "rec.hdf5"
     proc = _cli("demos", "record", "--task", "open_scissors", "--source", "scripted", "--episodes", "50",
-                "--max-steps", "12", "--no-viewer", "--out", str(out))
+                "--max-steps", "12", "--no-viewer", "--out", str(out), preexec_fn=_sigint_as_in_a_terminal)
     _wait_for_episodes(out, proc, 2)
     proc.send_signal(signal.SIGINT)  # Ctrl-C
     text, _ = proc.communicate(timeout=60)
