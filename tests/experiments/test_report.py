@@ -64,7 +64,20 @@ def test_ratio_when_every_seed_reaches(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     # ibc-rl 10 vs ppo 15 iterations to 0.64 -> ratio 0.67 <= 0.75: agrees
     assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | 0.67 |" in md
-    assert "ratio 0.67: agrees (IBC-RL clearly faster)." in md
+    assert "ratio 0.67: agrees (IBC-RL clearly faster). Preliminary: 2 ibc-rl and 2 ppo seed(s) finished" in md
+
+
+def test_three_seeds_each_are_not_called_preliminary(tmp_path):
+    CURVES["ibc-rl"][2] = [0.1] * 4 + [0.5] * 4 + [0.9] * 12
+    CURVES["ppo"][2] = [0.2] * 20
+    try:
+        write_experiment(tmp_path)
+        assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    finally:
+        del CURVES["ibc-rl"][2], CURVES["ppo"][2]
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| ibc-rl | 3 |" in md and "| ppo | 3 |" in md
+    assert "**open_scissors**." in md and "Preliminary" not in md
 
 
 def test_unfinished_trials_are_left_out_and_counted(tmp_path):

@@ -233,6 +233,10 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
         else:
             verdict = (f"early ratio (50 %) {i50 / p50:.2f}: " + (
                 "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
+    fewest = min(len(ibc.curves), len(ppo.curves))
+    if fewest < 3:  # the rule reads means; with one or two seeds it says nothing about the spread
+        verdict += (f" Preliminary: {len(ibc.curves)} ibc-rl and {len(ppo.curves)} ppo seed(s) finished; "
+                    "seed-to-seed spread is not yet known.")
     return f"**{task}**. Thesis {claim} {ours} Verdict: {verdict}"
 
 
