@@ -168,7 +168,7 @@ def plot(out_png: Path, title: str, panels: dict[str, list[GroupStats]]) -> Path
             with warnings.catch_warnings():  # iterations before any seed logged a value: NaN, no warning
                 warnings.simplefilter("ignore", RuntimeWarning)
                 mean, std = np.nanmean(ys, axis=0), np.nanstd(ys, axis=0)
-            (line,) = ax.plot(x, mean, lw=1.4, label=f"{g.label} ({len(g.curves)} seeds)")
+            (line,) = ax.plot(x, mean, lw=1.4, label=f"{g.label} ({len(g.curves)} seed{'s' * (len(g.curves) != 1)})")
             ax.fill_between(x, mean - std, mean + std, alpha=0.2, color=line.get_color(), lw=0)
             for c in g.curves:
                 for s in c.switches:
