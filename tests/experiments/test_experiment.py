@@ -315,11 +315,13 @@ def test_only_runs_the_selected_trials_and_a_full_rerun_does_the_rest(tmp_path):
     proc = cli("experiment", "run", spec, "--out", out, "--only", "method=warm-start", "seed=1")
     assert proc.returncode == 0, proc.stderr
     assert "2 trials, 0 already done, 1 to run, 1 left out by --only" in proc.stderr
+    assert "experiment only: 1 of 2 trials done, 1 not run (left out by --only)" in proc.stderr  # not "2 of 2"
     assert sorted(p.parent.relative_to(out).as_posix() for p in out.rglob("done.json")) == ["toy/warm-start/seed1"]
     first = (out / "toy/warm-start/seed1/done.json").stat().st_mtime_ns
     proc = cli("experiment", "run", spec, "--out", out)
     assert proc.returncode == 0, proc.stderr
     assert "2 trials, 1 already done, 1 to run" in proc.stderr
+    assert "experiment only: 2 of 2 trials done\n" in proc.stderr
     assert len(list(out.rglob("done.json"))) == 2
     assert (out / "toy/warm-start/seed1/done.json").stat().st_mtime_ns == first
 

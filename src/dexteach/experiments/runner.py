@@ -230,6 +230,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     finally:
         progress.close()
         ray.shutdown()
-    print(f"experiment {spec.name}: {len(spec.trials) - failed} of {len(spec.trials)} trials done"
-          + (f", {failed} failed (re-run the same command to retry them)" if failed else ""), file=sys.stderr)
+    done = sum(trial_state(out / t.key, t.iterations) == "done" for t in spec.trials)  # from the files, as status
+    rest = len(spec.trials) - done - failed
+    print(f"experiment {spec.name}: {done} of {len(spec.trials)} trials done"
+          + (f", {failed} failed (re-run the same command to retry them)" if failed else "")
+          + (f", {rest} not run (left out by --only)" if rest else ""), file=sys.stderr)
     return 1 if failed else 0
