@@ -158,9 +158,10 @@ def evaluate(env: VecEnv, act: Act, episodes: int) -> Evaluation:
             ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
             if bool(done.any()):
                 keep = done & (taken < quota)
-                for i, r, n_, s in zip(keep.nonzero().flatten().tolist(), ep_ret[keep].tolist(),
-                                       ep_len[keep].tolist(), info["success"][keep].float().tolist(), strict=True):
-                    per_env[i].append((r, n_, s))
+                for i, ret, length, ok in zip(keep.nonzero().flatten().tolist(), ep_ret[keep].tolist(),
+                                              ep_len[keep].tolist(), info["success"][keep].float().tolist(),
+                                              strict=True):
+                    per_env[i].append((ret, length, ok))
                 taken += keep.long()
                 ep_ret, ep_len = ep_ret.masked_fill(done, 0.0), ep_len.masked_fill(done, 0.0)
                 if bool((taken >= quota).all()):

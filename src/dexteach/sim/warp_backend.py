@@ -277,8 +277,7 @@ class WarpBackend:
     # ---- introspection ------------------------------------------------------------------------------------------
     def warp_array(self, name: str) -> wp.array:
         """The MuJoCo Warp data array behind ``field(name)`` (same memory), for Warp kernels and zero-copy checks."""
-        if name not in self._views:
-            raise KeyError(f"no field {name!r}; fields: {', '.join(self._views)}")
+        self.field(name)  # an unknown name: field's KeyError, with the list of fields
         return getattr(self._d, name)
 
     def contact_stats(self) -> dict[str, int]:
