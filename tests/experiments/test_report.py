@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from dexteach.cli import main
-from dexteach.experiments.report import final_value, first_reach
+from dexteach.experiments.report import final_value, first_reach, late_gain
 
 CURVES = {  # group -> seed -> normalised return per iteration (budget 20)
     "ibc-rl": {0: [0.1] * 4 + [0.5] * 4 + [0.9] * 12, 1: [None] + [0.1] * 5 + [0.5] * 4 + [0.7] * 10},
@@ -40,6 +40,19 @@ def test_final_and_first_reach_by_hand():
     assert np.isnan(final_value(np.full(5, np.nan)))
 
 
+def test_late_gain_by_hand():
+    # budget 20: quarters of 5; mean of its 16-20 (17/19) minus mean of its 11-15 (12/19)
+    assert abs(late_gain(np.arange(20) / 19.0) - 5 / 19) < 1e-12
+    # budget 40: quarters of 10; (0.5 + 0.9) / 10 - (0.2 + 0.4) / 10
+    v = np.zeros(40)
+    v[28:30], v[38:40] = [0.2, 0.4], [0.5, 0.9]
+    assert abs(late_gain(v) - 0.08) < 1e-12
+    assert abs(late_gain(np.array([0.1] * 30 + [0.6] * 10)) - 0.5) < 1e-12 and late_gain(np.full(40, 0.3)) == 0.0
+    # an oscillating curve with no trend does not read as rising: both quarters average 0.15
+    assert abs(late_gain(np.array([0.1, 0.2] * 20))) < 1e-12
+    assert np.isnan(late_gain(np.array([0.2] * 15 + [np.nan] * 5)))  # nothing logged in the last quarter
+
+
 def test_report_table_against_hand_computed_numbers(tmp_path, capsys):
     write_experiment(tmp_path)
     assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
@@ -48,6 +61,8 @@ def test_report_table_against_hand_computed_numbers(tmp_path, capsys):
     assert "Best final normalised return: 0.800." in md
     assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | n/a | 0.250 ± 0.250 |" in md
     assert "| ppo | 2 | 0.325 ± 0.125 | 11 (1/2) | not reached | n/a | 0.250 ± 0.250 |" in md
+    # every hand curve is flat over its last two quarters (its 11-20)
+    assert md.count("| +0.000 ± 0.000 |") == 2 and "Still rising" not in md
     # no ratio from partial reaches, only a bound: ibc-rl 10 iterations, ppo > budget 20
     assert "iterations to 80 %: ibc-rl 10, ppo not reached by every seed; to 50 %: ibc-rl 6" in md
     assert "Verdict: ratio below 0.50 (not every PPO seed reached 80 % within 20): agrees" in md
@@ -110,3 +125,16 @@ def test_fig11_verdict_checks_the_order_and_the_spread():
     note = compare_ablation("fig11", "open_scissors", [_arm("six", [0.5]), _arm("one", [0.4, 0.6])])
     assert "spread: cannot be checked: an arm has fewer than 2 finished seeds." in note
     assert "spread" not in compare_ablation("fig10", "open_scissors", [_arm(f"n{k}", [0.5, 0.6]) for k in range(4)])
+
+
+def test_a_curve_rising_in_its_last_quarter_is_flagged(tmp_path):
+    CURVES["ppo"][1] = [0.2] * 15 + [0.6] * 5  # late gain 0.6 - 0.2 = 0.4; seed 0's is 0
+    try:
+        write_experiment(tmp_path)
+        assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    finally:
+        CURVES["ppo"][1] = [0.2] * 20
+    md = (tmp_path / "rep" / "report.md").read_text()
+    # ppo mean gain 0.2 >= 10 % of the best final 0.8; ibc-rl's 0 is not
+    assert "| +0.200 ± 0.200 |" in md
+    assert "Still rising at the budget: ppo (+0.200): the mean late gain is at least 10 % of the best final" in md

@@ -8,7 +8,10 @@ Numbers, per task: the *final* value of a seed is the mean of its last 5 % of it
 *best final* is the highest group mean of those. Iterations to 50 % / 80 % are, per seed, the first iteration
 whose normalised return reaches that share of the best final; a seed that never does is "not reached" (never
 extrapolated), and the table says how many seeds reached. The ratio to PPO divides the groups' mean iterations
-to 80 % and is given only when every seed of both groups reached it.
+to 80 % and is given only when every seed of both groups reached it. Whether a budget was long enough: the *late
+gain* of a seed is the mean of its last quarter of iterations minus the mean of the quarter before (quarter-long
+windows, so that an oscillating curve does not read as rising); a group whose mean late gain is at least 10 % of
+the best final is listed as still rising.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from dexteach.plots import read_metrics
 
 LEVELS = (0.5, 0.8)
 FINAL_SHARE = 0.05
+LATE_SHARE = 0.25
+RISING_SHARE = 0.10
 
 # The thesis's statements about Figs. 5-8 (Sec. V.C), compared with what the runs show.
 CLAIMS = {
@@ -80,6 +85,14 @@ def final_value(values: np.ndarray) -> float:
     return float(have[-max(1, round(FINAL_SHARE * len(values))):].mean())
 
 
+def late_gain(values: np.ndarray) -> float:
+    """Mean of the last quarter of the budget minus the mean of the quarter before (NaN when either is empty)."""
+    q = max(1, round(LATE_SHARE * len(values)))
+    late, before = values[len(values) - q:], values[max(0, len(values) - 2 * q):len(values) - q]
+    late, before = late[~np.isnan(late)], before[~np.isnan(before)]
+    return float(late.mean() - before.mean()) if len(late) and len(before) else math.nan
+
+
 def nanmean(xs: list[float]) -> float:
     """Mean of the non-NaN values; NaN (no warning) when there are none."""
     have = [x for x in xs if not math.isnan(x)]
@@ -92,11 +105,12 @@ def first_reach(values: np.ndarray, level: float) -> int | None:
     return int(hit[0]) + 1 if len(hit) else None
 
 
-def _mean_std(xs: list[float]) -> str:
+def _mean_std(xs: list[float], signed: bool = False) -> str:
     xs = [x for x in xs if x is not None and not math.isnan(x)]
     if not xs:
         return "-"
-    return f"{np.mean(xs):.3f} ± {np.std(xs):.3f}" if len(xs) > 1 else f"{xs[0]:.3f}"
+    fmt = "+.3f" if signed else ".3f"
+    return f"{np.mean(xs):{fmt}} ± {np.std(xs):.3f}" if len(xs) > 1 else f"{xs[0]:{fmt}}"
 
 
 def _reach_cell(its: list[int | None]) -> str:
@@ -264,17 +278,26 @@ def _spread(by: dict[str, GroupStats], steadier: str, other: str) -> str:
     return f"{shown}: " + ("agrees." if sa < sb else "differs.")
 
 
-# The thesis's statements about the ablations (Sec. V.B), keyed by spec name: (claim, the arms whose final
-# normalised return should come in decreasing order); STEADIER: the arm it says varies less, and the other one.
-STEADIER = {"fig11": ("six", "one")}
-ABLATION_CLAIMS = {
-    "fig9": ("Fig. 9: subtask demos (switch after 300) end above a warm start on entire-task demos.",
-             ["subtask", "warm_whole"]),
-    "fig10": ("Fig. 10: the more noise on the expert demos, the less they help (n = 0 best, n = 3 helpless).",
-              ["n0", "n1", "n2", "n3"]),
-    "fig11": ("Fig. 11: six human demos beat a single one, even the best, and vary less.", ["six", "one"]),
-    "fig12": ("Fig. 12: replaying subtask demos corrupts learning less than replaying entire-task human demos.",
-              ["human_subtask", "human_whole_a"]),
+@dataclass(frozen=True)
+class AblationClaim:
+    """The thesis's statement about one ablation (Sec. V.B) and the arms its verdict reads."""
+
+    text: str
+    order: list[str]
+    """Arms whose mean final normalised return should come in decreasing order."""
+    steadier: tuple[str, str] | None = None
+    """(the arm the thesis says varies less over seeds, the other one), where it says so."""
+
+
+ABLATION_CLAIMS = {  # keyed by spec name
+    "fig9": AblationClaim("Fig. 9: subtask demos (switch after 300) end above a warm start on entire-task demos.",
+                          ["subtask", "warm_whole"]),
+    "fig10": AblationClaim("Fig. 10: the more noise on the expert demos, the less they help (n = 0 best, n = 3 "
+                           "helpless).", ["n0", "n1", "n2", "n3"]),
+    "fig11": AblationClaim("Fig. 11: six human demos beat a single one, even the best, and vary less.",
+                           ["six", "one"], steadier=("six", "one")),
+    "fig12": AblationClaim("Fig. 12: replaying subtask demos corrupts learning less than replaying entire-task "
+                           "human demos.", ["human_subtask", "human_whole_a"]),
 }
 
 
@@ -282,13 +305,13 @@ def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | No
     """The ablation claim of spec `name` on `task`, with the final-value order as the verdict."""
     if name not in ABLATION_CLAIMS:
         return None
-    claim, names = ABLATION_CLAIMS[name]
+    claim = ABLATION_CLAIMS[name]
     by = {g.name: g for g in groups}
-    if not all(n in by for n in names):
+    if not all(n in by for n in claim.order):
         return None
-    note = f"**{task}**. Thesis {claim} Verdict on final normalised return: {_order(by, names)}"
-    if name in STEADIER:
-        note += " Verdict on the spread: " + _spread(by, *STEADIER[name])
+    note = f"**{task}**. Thesis {claim.text} Verdict on final normalised return: {_order(by, claim.order)}"
+    if claim.steadier:
+        note += " Verdict on the spread: " + _spread(by, *claim.steadier)
     return note
 
 
@@ -317,7 +340,9 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
     lines += [f"Preset `{exp['preset']}`, budget {', '.join(map(str, budgets))} iterations. Normalised return in "
               "[0, 1] (the task's reward range), mean ± std over seeds. Iterations to 50 % / 80 % of the best "
               "final normalised return: mean ± std over the seeds that reached it (reached/total); "
-              "\"not reached\" is never extrapolated. Numbers from each trial's metrics.jsonl.", "",
+              "\"not reached\" is never extrapolated. Late gain: the mean of the last quarter of the budget "
+              "minus the mean of the quarter before, i.e. how much the curve still rose at the end. Numbers from "
+              "each trial's metrics.jsonl.", "",
               f"![{exp['name']}]({png.name})", ""]
     notes = []
     for task, groups in panels.items():
@@ -325,17 +350,23 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
         lines += [f"## {task}", "", f"Best final normalised return: {bests[task]:.3f}." if not math.isnan(bests[task])
                   else "No data yet.", "",
                   f"| group | seeds | final norm. return | its to 50 % | its to 80 % | ratio to {ref.label} (80 %) "
-                  "| final success |", "|---|---|---|---|---|---|---|"]
-        left = sum(g.unfinished for g in groups)
+                  "| final success | late gain |", "|---|---|---|---|---|---|---|---|"]
+        left, rising = sum(g.unfinished for g in groups), []
         if left:
             lines[-2:-2] = [f"{left} unfinished trial(s) left out of every number below.", ""]
         for g in groups:
             r, r_ref = g.mean_reach(0.8), ref.mean_reach(0.8)
             ratio = f"{r / r_ref:.2f}" if r is not None and r_ref else "n/a"
             succ = _mean_std([c.success for c in g.curves])
+            gains = [late_gain(c.values) for c in g.curves]
             lines.append(f"| {g.label} | {len(g.curves)} | {_mean_std(g.finals)} | {_reach_cell(g.reach[0.5])} | "
-                         f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} |")
+                         f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} | {_mean_std(gains, signed=True)} |")
+            if nanmean(gains) >= RISING_SHARE * bests[task]:
+                rising.append(f"{g.label} (+{nanmean(gains):.3f})")
         lines.append("")
+        if rising:
+            lines += [f"Still rising at the budget: {', '.join(rising)}: the mean late gain is at least "
+                      f"{RISING_SHARE * 100:.0f} % of the best final, so a larger budget may move these numbers.", ""]
         note = compare(task, groups, bests[task]) or compare_ablation(exp["name"], task, groups)
         if note:
             notes.append(note)
