@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from dexteach.cli import main
-from dexteach.experiments.report import final_value, first_reach, late_gain
+from dexteach.experiments.report import final_value, first_reach, late_gain, start_value
 
 CURVES = {  # group -> seed -> normalised return per iteration (budget 20)
     "ibc-rl": {0: [0.1] * 4 + [0.5] * 4 + [0.9] * 12, 1: [None] + [0.1] * 5 + [0.5] * 4 + [0.7] * 10},
@@ -38,6 +38,8 @@ def test_final_and_first_reach_by_hand():
     assert final_value(v) == 0.7  # last 5 % of 20 = 1 value
     assert abs(final_value(np.array([0.0] * 30 + [1.0, 0.5])) - 0.75) < 1e-12  # round(1.6) = 2 values
     assert np.isnan(final_value(np.full(5, np.nan)))
+    assert abs(start_value(np.array([np.nan, 0.2, 0.4] + [0.9] * 37)) - 0.3) < 1e-12  # first 2 logged of 40
+    assert np.isnan(start_value(np.full(5, np.nan)))
 
 
 def test_late_gain_by_hand():
@@ -138,3 +140,24 @@ def test_a_curve_rising_in_its_last_quarter_is_flagged(tmp_path):
     # ppo mean gain 0.2 >= 10 % of the best final 0.8; ibc-rl's 0 is not
     assert "| +0.200 ± 0.200 |" in md
     assert "Still rising at the budget: ppo (+0.200): the mean late gain is at least 10 % of the best final" in md
+
+
+def test_no_verdict_when_nothing_learns(tmp_path):
+    saved = {g: dict(c) for g, c in CURVES.items()}
+    # swing cup-like: every curve wanders near 0.1; ppo's mean final minus start is 0.04 < 0.05
+    CURVES["ibc-rl"] = {0: [0.1] * 19 + [0.12], 1: [0.1] * 19 + [0.11]}
+    CURVES["ppo"] = {0: [0.1] * 19 + [0.14], 1: [0.1] * 19 + [0.14]}
+    try:
+        write_experiment(tmp_path, task="swing_cup")
+        assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+        md = (tmp_path / "rep" / "report.md").read_text()
+        assert ("Verdict: cannot be checked: no group learns within this budget (mean final minus mean start at "
+                "most +0.040, under 0.05)") in md and "early ratio" not in md
+        CURVES["ppo"] = {0: [0.1] * 19 + [0.16], 1: [0.1] * 19 + [0.16]}  # 0.06: learned, so the rule is read
+        write_experiment(tmp_path / "b", task="swing_cup")
+        assert main(["experiment", "report", str(tmp_path / "b"), "--out", str(tmp_path / "b" / "rep")]) == 0
+        md = (tmp_path / "b" / "rep" / "report.md").read_text()
+        assert "no group learns" not in md and "Verdict: early ratio (50 %)" in md
+    finally:
+        CURVES.clear()
+        CURVES.update(saved)

@@ -11,7 +11,9 @@ extrapolated), and the table says how many seeds reached. The ratio to PPO divid
 to 80 % and is given only when every seed of both groups reached it. Whether a budget was long enough: the *late
 gain* of a seed is the mean of its last quarter of iterations minus the mean of the quarter before (quarter-long
 windows, so that an oscillating curve does not read as rising); a group whose mean late gain is at least 10 % of
-the best final is listed as still rising.
+the best final is listed as still rising. When no group's mean final is at least 0.05 above its mean *start* (the
+first 5 % of its logged values), nothing learned within the budget: the 50 % / 80 % levels are then crossed by
+noise, and the verdict says it cannot be checked instead of reading them.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ LEVELS = (0.5, 0.8)
 FINAL_SHARE = 0.05
 LATE_SHARE = 0.25
 RISING_SHARE = 0.10
+LEARNED_MIN = 0.05
 
 # The thesis's statements about Figs. 5-8 (Sec. V.C), compared with what the runs show.
 CLAIMS = {
@@ -83,6 +86,12 @@ def final_value(values: np.ndarray) -> float:
     if not len(have):
         return math.nan
     return float(have[-max(1, round(FINAL_SHARE * len(values))):].mean())
+
+
+def start_value(values: np.ndarray) -> float:
+    """Mean of the first 5 % of the logged values (as many as the final value reads); NaN when nothing was logged."""
+    have = values[~np.isnan(values)]
+    return float(have[:max(1, round(FINAL_SHARE * len(values)))].mean()) if len(have) else math.nan
 
 
 def late_gain(values: np.ndarray) -> float:
@@ -247,11 +256,22 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
         else:
             verdict = (f"early ratio (50 %) {i50 / p50:.2f}: " + (
                 "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
+    verdict = nothing_learned(groups) or verdict
     fewest = min(len(ibc.curves), len(ppo.curves))
     if fewest < 3:  # the rule reads means; with one or two seeds it says nothing about the spread
         verdict += (f" Preliminary: {len(ibc.curves)} ibc-rl and {len(ppo.curves)} ppo seed(s) finished; "
                     "seed-to-seed spread is not yet known.")
     return f"**{task}**. Thesis {claim} {ours} Verdict: {verdict}"
+
+
+def nothing_learned(groups: list[GroupStats]) -> str | None:
+    """The verdict when no group's mean final is LEARNED_MIN above its mean start, else None."""
+    gains = [nanmean(g.finals) - nanmean([start_value(c.values) for c in g.curves]) for g in groups if g.curves]
+    gains = [x for x in gains if not math.isnan(x)]
+    if not gains or max(gains) >= LEARNED_MIN:
+        return None
+    return (f"cannot be checked: no group learns within this budget (mean final minus mean start at most "
+            f"{max(gains):+.3f}, under {LEARNED_MIN}), so the 50 % / 80 % levels are crossed by noise.")
 
 
 def _final(by: dict[str, GroupStats], name: str) -> float:
@@ -309,7 +329,8 @@ def compare_ablation(name: str, task: str, groups: list[GroupStats]) -> str | No
     by = {g.name: g for g in groups}
     if not all(n in by for n in claim.order):
         return None
-    note = f"**{task}**. Thesis {claim.text} Verdict on final normalised return: {_order(by, claim.order)}"
+    note = (f"**{task}**. Thesis {claim.text} Verdict on final normalised return: "
+            f"{nothing_learned(groups) or _order(by, claim.order)}")
     if claim.steadier:
         note += " Verdict on the spread: " + _spread(by, *claim.steadier)
     return note
@@ -377,7 +398,9 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
                   "mean iterations to 80 % <= 0.75; little early gain = ratio at 50 % >= 0.75; only IBC-RL "
                   "learns = every IBC-RL seed reaches 50 % and not every PPO seed does; ablations: the arms' "
                   "mean final values come in the stated order, and where the thesis says an arm varies less, "
-                  "its final values have the smaller std over seeds.", ""]
+                  "its final values have the smaller std over seeds. No verdict is read when no group's mean "
+                  f"final is at least {LEARNED_MIN} above its mean start (first 5 % of iterations): nothing "
+                  "learned, and the levels are crossed by noise.", ""]
         lines += [n + "\n" for n in notes]
     md = report_dir / "report.md"
     tmp = md.with_name(".report.md.tmp")
