@@ -85,13 +85,18 @@ def final_value(values: np.ndarray) -> float:
     have = values[~np.isnan(values)]
     if not len(have):
         return math.nan
-    return float(have[-max(1, round(FINAL_SHARE * len(values))):].mean())
+    return float(have[-_end_width(values):].mean())
 
 
 def start_value(values: np.ndarray) -> float:
     """Mean of the first 5 % of the logged values (as many as the final value reads); NaN when nothing was logged."""
     have = values[~np.isnan(values)]
-    return float(have[:max(1, round(FINAL_SHARE * len(values)))].mean()) if len(have) else math.nan
+    return float(have[:_end_width(values)].mean()) if len(have) else math.nan
+
+
+def _end_width(values: np.ndarray) -> int:
+    """How many logged values the final (and start) value averages: 5 % of the budget, at least one."""
+    return max(1, round(FINAL_SHARE * len(values)))
 
 
 def late_gain(values: np.ndarray) -> float:
@@ -382,8 +387,8 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
             gains = [late_gain(c.values) for c in g.curves]
             lines.append(f"| {g.label} | {len(g.curves)} | {_mean_std(g.finals)} | {_reach_cell(g.reach[0.5])} | "
                          f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} | {_mean_std(gains, signed=True)} |")
-            if nanmean(gains) >= RISING_SHARE * bests[task]:
-                rising.append(f"{g.label} (+{nanmean(gains):.3f})")
+            if (gain := nanmean(gains)) >= RISING_SHARE * bests[task]:
+                rising.append(f"{g.label} (+{gain:.3f})")
         lines.append("")
         if rising:
             lines += [f"Still rising at the budget: {', '.join(rising)}: the mean late gain is at least "
