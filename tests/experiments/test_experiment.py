@@ -340,3 +340,29 @@ def test_only_bad_filters_are_one_line(tmp_path, capsys, only, message):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err
     assert not (tmp_path / "out").exists()
+
+
+def _learning(run_dir: Path) -> list[tuple]:
+    """Per iteration: what training computed (not its timing)."""
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [(r["iteration"], r["mean_episode_return"], sorted(r["losses"].items())) for r in rows if "env_steps" in r]
+
+
+def test_a_larger_budget_continues_finished_trials_as_one_longer_run(tmp_path):
+    """Raising `iterations` of a finished grid (as experiments/fig5-long.toml does to fig5.toml) resumes each
+    trial from its final checkpoint; the result is the run a fresh start at the larger budget gives."""
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    short, long = tmp_path / "short.toml", tmp_path / "long.toml"
+    short.write_text(ONLY.format(root=tmp_path).replace("seeds = 2", "seeds = 1"))
+    long.write_text(short.read_text().replace("iterations = 2", "iterations = 4"))
+    grown, fresh = tmp_path / "grown", tmp_path / "fresh"
+    assert cli("experiment", "run", short, "--out", grown).returncode == 0
+    proc = cli("experiment", "run", long, "--out", grown)
+    assert proc.returncode == 0, proc.stderr
+    assert "1 trials, 0 already done, 1 to run" in proc.stderr and "(was interrupted)" in proc.stderr
+    run = grown / "toy/warm-start/seed0"
+    assert json.loads((run / "done.json").read_text())["iterations"] == 4
+    assert "train --resume" in (run / "train.log").read_text().split("--- attempt")[-1]
+    assert cli("experiment", "run", long, "--out", fresh).returncode == 0
+    assert [r[0] for r in _learning(run)] == [1, 2, 3, 4]
+    assert _learning(run) == _learning(fresh / "toy/warm-start/seed0")  # bit-exact, as `train --resume`

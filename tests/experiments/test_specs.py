@@ -50,3 +50,12 @@ def test_fig10_noise_levels_and_fig12_marks():
     assert {t.group: t.cfg["stuck.replay_at"] for t in small.trials}["perfect_whole"] == [650, 1100]
     fig11 = load_spec(SPECS / "fig11.toml")
     assert [t.demos.rsplit(":", 1)[1] for t in fig11.trials if t.group == "one"] == ["0", "1", "2", "3", "4", "5"]
+
+
+@pytest.mark.parametrize("preset", ["small", "thesis"])
+def test_fig5_long_continues_fig5s_trials_with_a_larger_budget(preset):
+    base, long = load_spec(SPECS / "fig5.toml", preset), load_spec(SPECS / "fig5-long.toml", preset)
+    assert (SPECS / "fig5-long.toml").read_text().startswith("# Fig. 5 ")
+    assert [t.key for t in long.trials] == [t.key for t in base.trials]
+    assert [t.identity() for t in long.trials] == [t.identity() for t in base.trials]  # so a copied folder resumes
+    assert {t.iterations for t in long.trials} == {int(1.5 * base.trials[0].iterations)}
