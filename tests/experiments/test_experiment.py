@@ -364,5 +364,5 @@ def test_a_larger_budget_continues_finished_trials_as_one_longer_run(tmp_path):
     assert json.loads((run / "done.json").read_text())["iterations"] == 4
     assert "train --resume" in (run / "train.log").read_text().split("--- attempt")[-1]
     assert cli("experiment", "run", long, "--out", fresh).returncode == 0
-    assert [r[0] for r in _learning(run)] == [1, 2, 3, 4]
+    assert iterations(run) == [1, 2, 3, 4]
     assert _learning(run) == _learning(fresh / "toy/warm-start/seed0")  # bit-exact, as `train --resume`
