@@ -53,9 +53,10 @@ def test_fig10_noise_levels_and_fig12_marks():
 
 
 @pytest.mark.parametrize("preset", ["small", "thesis"])
-def test_fig5_long_continues_fig5s_trials_with_a_larger_budget(preset):
-    base, long = load_spec(SPECS / "fig5.toml", preset), load_spec(SPECS / "fig5-long.toml", preset)
-    assert (SPECS / "fig5-long.toml").read_text().startswith("# Fig. 5 ")
+@pytest.mark.parametrize(("name", "factor"), [("fig5-long", 1.5), ("fig5-4000", 2.0)])
+def test_fig5_budget_steps_continue_fig5s_trials_with_a_larger_budget(preset, name, factor):
+    base, long = load_spec(SPECS / "fig5.toml", preset), load_spec(SPECS / f"{name}.toml", preset)
+    assert (SPECS / f"{name}.toml").read_text().startswith("# Fig. 5 ")
     assert [t.key for t in long.trials] == [t.key for t in base.trials]
     assert [t.identity() for t in long.trials] == [t.identity() for t in base.trials]  # so a copied folder resumes
-    assert {t.iterations for t in long.trials} == {int(1.5 * base.trials[0].iterations)}
+    assert {t.iterations for t in long.trials} == {int(factor * base.trials[0].iterations)}
