@@ -359,7 +359,8 @@ def test_a_larger_budget_continues_finished_trials_as_one_longer_run(tmp_path):
     assert cli("experiment", "run", short, "--out", grown).returncode == 0
     proc = cli("experiment", "run", long, "--out", grown)
     assert proc.returncode == 0, proc.stderr
-    assert "1 trials, 0 already done, 1 to run" in proc.stderr and "(was interrupted)" in proc.stderr
+    assert "1 trials, 0 already done, 1 to run" in proc.stderr
+    assert "queued (finished 2 iterations; the budget is now 4)" in proc.stderr
     run = grown / "toy/warm-start/seed0"
     assert json.loads((run / "done.json").read_text())["iterations"] == 4
     assert "train --resume" in (run / "train.log").read_text().split("--- attempt")[-1]

@@ -31,7 +31,7 @@ from typing import Any
 
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Spec, Trial, demo_file
-from dexteach.experiments.trial import check_identity, last_row, read_json, run_trial, trial_state
+from dexteach.experiments.trial import DONE, check_identity, last_row, read_json, run_trial, trial_state
 
 EXPERIMENT = "experiment.json"
 QUIET_S = 300.0  # without a terminal (no bar), print the overall progress at least this often
@@ -150,6 +150,14 @@ class _Progress:
         self.bar.close()
 
 
+def _was(run_dir: Path, state: str, budget: int) -> str:
+    """Why a trial is queued again: its earlier state, or the smaller budget it finished at."""
+    done = read_json(run_dir / DONE) if state == "interrupted" else None
+    if done is not None:
+        return f"(finished {done.get('iterations')} iterations; the budget is now {budget})"
+    return "" if state == "pending" else f"(was {state})"
+
+
 def select_trials(trials: list[Trial], only: list[str]) -> set[str]:
     """Keys of the trials every ``KEY=V1,V2`` filter of `only` admits (keys: task, group or method, seed)."""
     keep = {t.key for t in trials}
@@ -209,7 +217,7 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     cap = max_parallel or len(todo)
     progress = _Progress(selected, out, {t.key: states[t.key] for t in selected})
     for t in todo:
-        progress.say(t.key, "queued", f"(was {states[t.key]})" if states[t.key] != "pending" else "")
+        progress.say(t.key, "queued", _was(out / t.key, states[t.key], t.iterations))
     pending, refs, failed, cwd = list(todo), {}, 0, os.getcwd()
     try:
         while pending or refs:
