@@ -53,7 +53,8 @@ def test_fig10_noise_levels_and_fig12_marks():
 
 
 @pytest.mark.parametrize("preset", ["small", "thesis"])
-@pytest.mark.parametrize(("name", "factor"), [("fig5-long", 1.5), ("fig5-4000", 2.0), ("fig5-5000", 2.5)])
+@pytest.mark.parametrize(("name", "factor"),
+                         [("fig5-long", 1.5), ("fig5-4000", 2.0), ("fig5-5000", 2.5), ("fig5-7000", 3.5)])
 def test_fig5_budget_steps_continue_fig5s_trials_with_a_larger_budget(preset, name, factor):
     base, long = load_spec(SPECS / "fig5.toml", preset), load_spec(SPECS / f"{name}.toml", preset)
     assert (SPECS / f"{name}.toml").read_text().startswith("# Fig. 5 ")
