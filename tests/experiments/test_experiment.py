@@ -241,6 +241,8 @@ BASE = 'seeds = 1\niterations = 2\nnum_envs = 4\n'
         ('tasks = ["toy"]\n' + BASE + '[arms.a]\nmethod = "ppo"\nlr = 1\n', "[arms.a]: unknown key 'lr'"),
         ('tasks = ["toy"]\nmethods = ["ppo"]\n' + BASE + '[resources]\nnum_cpus = 4096\n',
          "a trial asks for 4096 CPUs"),
+        ('extends = "base.toml"\nseeds = 1\n', "base.toml, which is not there"),
+        ('extends = "bad.toml"\n' + BASE, "a loop"),
     ],
 )
 def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):
@@ -354,7 +356,7 @@ def test_a_larger_budget_continues_finished_trials_as_one_longer_run(tmp_path):
     save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
     short, long = tmp_path / "short.toml", tmp_path / "long.toml"
     short.write_text(ONLY.format(root=tmp_path).replace("seeds = 2", "seeds = 1"))
-    long.write_text(short.read_text().replace("iterations = 2", "iterations = 4"))
+    long.write_text('extends = "short.toml"\niterations = 4\n')  # as the fig5 budget steps extend fig5.toml
     grown, fresh = tmp_path / "grown", tmp_path / "fresh"
     assert cli("experiment", "run", short, "--out", grown).returncode == 0
     proc = cli("experiment", "run", long, "--out", grown)

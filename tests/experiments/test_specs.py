@@ -7,6 +7,7 @@ import pytest
 import tyro
 
 from dexteach.cli import COMMANDS, _resolve
+from dexteach.errors import DexteachError
 from dexteach.experiments.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[2] / "experiments"
@@ -61,3 +62,29 @@ def test_fig5_budget_steps_continue_fig5s_trials_with_a_larger_budget(preset, na
     assert [t.key for t in long.trials] == [t.key for t in base.trials]
     assert [t.identity() for t in long.trials] == [t.identity() for t in base.trials]  # so a copied folder resumes
     assert {t.iterations for t in long.trials} == {int(factor * base.trials[0].iterations)}
+
+
+def test_extends_overlays_tables_key_by_key_and_never_inherits_the_name(tmp_path):
+    (tmp_path / "base.toml").write_text(
+        'name = "base"\ntitle = "Base"\ntasks = ["toy"]\nmethods = ["ppo", "warm-start"]\nseeds = 2\n'
+        'iterations = 10\nnum_envs = 4\ndemos = "d.npz"\ncfg = { bc = { epochs = 3 }, "ppo.learning_rate" = 0.01 }\n'
+        '[resources]\nnum_cpus = 1\nmax_retries = 5\n[by_preset.thesis]\niterations = 40\nnum_envs = 8\n')
+    (tmp_path / "d.npz").write_bytes(b"")
+    sub = tmp_path / "steps"
+    sub.mkdir()
+    (sub / "mid.toml").write_text('extends = "../base.toml"\nseeds = [7]\ncfg = { bc = { epochs = 9 } }\n'
+                                  '[resources]\nnum_cpus = 2\n')
+    (sub / "long.toml").write_text('extends = "mid.toml"\niterations = 30\n[by_preset.thesis]\niterations = 120\n')
+    small, thesis = load_spec(sub / "long.toml"), load_spec(sub / "long.toml", "thesis")
+    assert small.name == "long" and small.title == "Base"  # its own file's name, the base's title
+    assert [(t.group, t.seed, t.iterations, t.num_envs) for t in small.trials] == [("ppo", 7, 30, 4),
+                                                                                    ("warm-start", 7, 30, 4)]
+    assert small.trials[0].cfg == {"bc.epochs": 9, "ppo.learning_rate": 0.01}  # tables merge, the nearer file wins
+    assert (small.resources.num_cpus, small.resources.max_retries) == (2, 5)
+    assert {(t.iterations, t.num_envs) for t in thesis.trials} == {(120, 8)}  # by_preset merges too
+    (sub / "bad.toml").write_text('extends = "../base.toml"\nseed = 3\n')
+    with pytest.raises(DexteachError, match=r"bad.toml: unknown key 'seed'"):
+        load_spec(sub / "bad.toml")
+    (tmp_path / "base.toml").write_text("budget = 3\n" + (tmp_path / "base.toml").read_text())
+    with pytest.raises(DexteachError, match=r"base.toml: unknown key 'budget'"):  # the base's own mistake
+        load_spec(sub / "long.toml")

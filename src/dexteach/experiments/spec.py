@@ -5,8 +5,11 @@ arm (``[arms.NAME]``: a method plus overrides and a label). Every trial is one `
 ``OUT/<task>/<group>/seed<k>/``. Relative paths (demos, prepare outputs) are relative to the working
 directory; ``{task}`` in a path becomes the task name and ``{seed}`` the seed (``demos.hdf5:{seed}``: seed k
 learns from demo k alone, as Fig. 11's single-demo curve). ``env`` holds task overrides for every task and, in
-``env.<task>`` tables, for one task. `load_spec` raises one-line `DexteachError`s for unknown
-keys, tasks, methods, bad types and missing demo files, so a bad spec never starts a trial.
+``env.<task>`` tables, for one task. ``extends = "base.toml"`` (relative to the spec's own folder) takes
+the base spec whole and lays this file's keys over it, tables key by key, so a budget step of a figure
+(``experiments/fig5-7000.toml``) states only what differs; ``name`` is never inherited. `load_spec` raises
+one-line `DexteachError`s for unknown keys, tasks, methods, bad types and missing demo files, so a bad spec
+never starts a trial.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ METHODS = ("ppo", "warm-start", "ibc-rl")
 PRESET_NAMES = ("small", "thesis")
 TOP_KEYS = {
     "name", "title", "figure", "tasks", "methods", "seeds", "preset", "iterations", "num_envs", "demos",
-    "replay_demos", "env", "cfg", "resources", "arms", "by_preset", "prepare", "tensorboard",
+    "replay_demos", "env", "cfg", "resources", "arms", "by_preset", "prepare", "tensorboard", "extends",
 }
 ARM_KEYS = {"label", "method", "demos", "replay_demos", "env", "cfg", "iterations", "num_envs"}
 BUDGET_KEYS = {"iterations", "num_envs", "env", "cfg", "resources", "arms"}
@@ -253,17 +256,44 @@ def _budget(where: str, data: dict[str, Any], preset: str) -> dict[str, Any]:
     return out
 
 
-def load_spec(path: str | Path, preset: str | None = None, check_files: bool = True) -> Spec:
-    """Parse and validate a spec file; `preset` (``--preset``) overrides the spec's own."""
-    path = Path(path)
+def _overlay(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """`over` laid on `base`: tables merge key by key, anything else (arrays included) replaces."""
+    out = dict(base)
+    for key, value in over.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _overlay(out[key], value) if both else value
+    return out
+
+
+def _read(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The spec file's keys with its ``extends`` chain resolved (each file's keys checked in that file)."""
     where = str(path)
     if not path.is_file():
+        if chain:
+            _fail(str(chain[-1]), f"extends {path}, which is not there")
         raise DexteachError(f"spec not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         _fail(where, f"not valid TOML ({exc})")
     _check_keys(where, data, TOP_KEYS)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    base_path = path.parent / _typed(f"{where} extends", base, str, "the path of a spec file")
+    if base_path.resolve() in {p.resolve() for p in (*chain, path)}:
+        loop = " -> ".join(str(p) for p in (*chain, path, base_path))
+        _fail(where, f"extends {base!r}, a loop ({loop})")
+    inherited = _read(base_path, (*chain, path))
+    inherited.pop("name", None)
+    return _overlay(inherited, data)
+
+
+def load_spec(path: str | Path, preset: str | None = None, check_files: bool = True) -> Spec:
+    """Parse and validate a spec file; `preset` (``--preset``) overrides the spec's own."""
+    path = Path(path)
+    where = str(path)
+    data = _read(path)
     for key in ("tasks", "seeds", "iterations", "num_envs"):
         if key not in data:
             _fail(where, f"missing key {key!r}")
