@@ -255,6 +255,16 @@ def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_binary_spec_and_a_base_that_is_one_fail_in_one_line(tmp_path, capsys):
+    (tmp_path / "bin.toml").write_bytes(b"\x7fELF\x02\x01\x01\x00\xd0\xff" * 30)
+    (tmp_path / "child.toml").write_text('extends = "bin.toml"\n')
+    for name in ("bin.toml", "child.toml"):
+        assert main(["experiment", "run", str(tmp_path / name), "--out", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.endswith("bin.toml: not a TOML file (not UTF-8 text)"), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_bad_spec_cli_one_line(tmp_path):
     spec = tmp_path / "bad.toml"
     spec.write_text('tasks = ["toy", "close_dor"]\nmethods = ["ppo"]\nseeds = 1\niterations = 2\nnum_envs = 4\n')
@@ -266,6 +276,33 @@ def test_bad_spec_cli_one_line(tmp_path):
 def test_status_of_a_non_experiment_dir(tmp_path, capsys):
     assert main(["experiment", "status", str(tmp_path)]) == 2
     assert "is not an experiment dir" in capsys.readouterr().err
+
+
+GOOD_RECORD = {"name": "x", "preset": "small", "tasks": ["toy"], "groups": {"ppo": "ppo"},
+               "trials": [{"task": "toy", "group": "ppo", "seed": 0, "iterations": 2}]}
+
+
+@pytest.mark.parametrize("content", [
+    b"\x7fELF\x02\x01\xd0\xff" * 20,  # not text
+    b'{"trials": ',  # torn
+    b"[1, 2]",  # not an object
+    json.dumps({**GOOD_RECORD, "trials": [{"task": "toy"}]}).encode(),  # a trial without group, seed, budget
+    json.dumps({**GOOD_RECORD, "name": "../../outside"}).encode(),  # the report would write outside its folder
+    json.dumps({**GOOD_RECORD, "tasks": ["/etc"]}).encode(),
+])
+@pytest.mark.parametrize("command", ["status", "report"])
+def test_a_corrupt_experiment_record_is_one_line(tmp_path, capsys, content, command):
+    (tmp_path / "experiment.json").write_bytes(content)
+    assert main(["experiment", command, str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "experiment.json is not an experiment record" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["experiment.json"]  # nothing written
+
+
+def test_a_sound_experiment_record_passes_the_check(tmp_path, capsys):
+    (tmp_path / "experiment.json").write_text(json.dumps(GOOD_RECORD))
+    assert main(["experiment", "status", str(tmp_path)]) == 0
+    assert "toy/ppo/seed0" in capsys.readouterr().out
 
 
 def test_core_imports_without_ray_and_run_says_how_to_install_it(tmp_path):

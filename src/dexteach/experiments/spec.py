@@ -273,7 +273,9 @@ def _read(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
             _fail(str(chain[-1]), f"extends {path}, which is not there")
         raise DexteachError(f"spec not found: {path}")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        _fail(where, "not a TOML file (not UTF-8 text)")
     except tomllib.TOMLDecodeError as exc:
         _fail(where, f"not valid TOML ({exc})")
     _check_keys(where, data, TOP_KEYS)

@@ -13,12 +13,33 @@ from dexteach.errors import DexteachError
 from dexteach.experiments.trial import last_row, read_json, trial_state
 
 
+def _plain(value: Any) -> bool:
+    """A string that names one folder or file (trial paths and the report's file name are built from it)."""
+    return isinstance(value, str) and value not in ("", ".", "..") and "/" not in value and "\\" not in value
+
+
+def _int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def load_experiment(out: Path) -> dict[str, Any]:
-    """DIR/experiment.json, or one clear line when DIR is not an experiment dir."""
-    data = read_json(Path(out) / "experiment.json")
-    if data is None:
+    """DIR/experiment.json, checked, or one clear line when DIR is not an experiment dir."""
+    path = Path(out) / "experiment.json"
+    if not path.is_file():
         raise DexteachError(f"{out} is not an experiment dir (experiment.json missing); "
                             "run `dexteach experiment run SPEC --out DIR` first")
+    data = read_json(path)
+    trials = (data or {}).get("trials")
+    ok = (data is not None and _plain(data.get("name")) and isinstance(data.get("preset"), str)
+          and isinstance(data.get("tasks"), list) and all(_plain(t) for t in data["tasks"])
+          and isinstance(data.get("groups"), dict)
+          and all(_plain(g) and isinstance(label, str) for g, label in data["groups"].items())
+          and isinstance(trials, list) and all(
+              isinstance(t, dict) and _plain(t.get("task")) and _plain(t.get("group")) and _int(t.get("seed"))
+              and _int(t.get("iterations")) for t in trials))
+    if not ok:
+        raise DexteachError(f"{path} is not an experiment record (corrupt, or not written by `dexteach experiment "
+                            "run`); re-run the experiment's command to rewrite it")
     return data
 
 

@@ -39,11 +39,12 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def read_json(path: Path) -> dict[str, Any] | None:
-    """A JSON file's content, or None when missing or torn."""
+    """A JSON object file's content, or None when missing, torn, not UTF-8 or not an object."""
     try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError):
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         return None
+    return data if isinstance(data, dict) else None
 
 
 def last_row(run_dir: Path) -> dict[str, Any] | None:
