@@ -17,24 +17,44 @@ import numpy as np
 from dexteach.errors import DexteachError
 
 
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def read_metrics(run_dir: Path) -> tuple[dict, list[dict]]:
     """(config, metric rows) of one run; one clear error if the dir is not a run."""
     run_dir = Path(run_dir)
     cfg_path, met_path = run_dir / "config.json", run_dir / "metrics.jsonl"
     if not met_path.is_file():
         raise DexteachError(f"{run_dir} has no metrics.jsonl (is it a dexteach train run dir?)")
-    cfg = json.loads(cfg_path.read_text()) if cfg_path.is_file() else {}
-    rows = []
-    for line in met_path.read_text().splitlines():
+    cfg = {}
+    if cfg_path.is_file():
         try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:  # a line cut by a kill: skip it
+            cfg = json.loads(cfg_path.read_text(encoding="utf-8"))
+        except ValueError:  # JSONDecodeError, UnicodeDecodeError
+            cfg = None
+        if not isinstance(cfg, dict):
+            raise DexteachError(f"{cfg_path} is corrupt (not a JSON object)")
+    rows = []
+    for line in met_path.read_bytes().splitlines():
+        try:
+            row = json.loads(line)
+        except ValueError:  # a line cut by a kill, or bytes that are not text: skip it
             continue
+        if isinstance(row, dict) and _int(row.get("iteration")):  # every row the trainer writes has one
+            events = row.get("events", [])
+            row["events"] = [e for e in events if isinstance(e, dict) and _int(e.get("iteration"))] \
+                if isinstance(events, list) else []
+            rows.append(row)
     return cfg, rows
 
 
 def _curve(rows: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
-    pts = [(r["env_steps"], r[metric]) for r in rows if r.get(metric) is not None and "env_steps" in r]
+    pts = [(r["env_steps"], r[metric]) for r in rows if _number(r.get(metric)) and _number(r.get("env_steps"))]
     if not pts:
         return np.zeros(0), np.zeros(0)
     x, y = np.asarray(pts, dtype=float).T

@@ -161,3 +161,22 @@ def test_no_verdict_when_nothing_learns(tmp_path):
     finally:
         CURVES.clear()
         CURVES.update(saved)
+
+
+def test_garbage_lines_in_metrics_are_skipped_and_a_corrupt_config_is_one_line(tmp_path, capsys):
+    write_experiment(tmp_path)
+    run = tmp_path / "open_scissors/ibc-rl/seed0"
+    with (run / "metrics.jsonl").open("ab") as f:  # bytes that are not text, not objects, rows of the wrong shape
+        f.write(b"\x7fELF\xd0\xff\n[1, 2]\n{\"env_steps\": 1, \"normalised_return\": 9}\n"
+                b'{"iteration": 3, "env_steps": 3, "normalised_return": "high", "events": [7, {"event": "replay"}]}\n')
+    assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| ibc-rl | 2 | 0.800 ± 0.100 | 6 ± 1 (2/2) | 10 ± 1 (2/2) | n/a | 0.250 ± 0.250 |" in md  # as without
+    assert main(["plot", str(run), "--out", str(tmp_path / "p.png")]) == 0
+    capsys.readouterr()
+    (run / "config.json").write_bytes(b"\xd0\xff{")
+    for argv in (["plot", str(run), "--out", str(tmp_path / "q.png")],
+                 ["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep2")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.endswith("config.json is corrupt (not a JSON object)"), err

@@ -60,17 +60,16 @@ class Curve:
 
 def read_curve(run_dir: Path, budget: int) -> Curve | None:
     """The trial's curve from its metrics.jsonl, or None when it has no metrics yet."""
-    try:
-        _, rows = read_metrics(run_dir)
-    except DexteachError:
+    if not (Path(run_dir) / "metrics.jsonl").is_file():
         return None
+    _, rows = read_metrics(run_dir)
     values = np.full(budget, np.nan)
     success, switches, replays = None, [], []
     for r in rows:
         it = int(r.get("iteration", 0))
-        if "env_steps" in r and 1 <= it <= budget and r.get("normalised_return") is not None:
+        if "env_steps" in r and 1 <= it <= budget and isinstance(r.get("normalised_return"), int | float):
             values[it - 1] = float(r["normalised_return"])
-        if "env_steps" in r and r.get("success_rate") is not None:
+        if "env_steps" in r and isinstance(r.get("success_rate"), int | float):
             success = float(r["success_rate"])
         for ev in r.get("events", []):
             if ev.get("event") == "subtask_switch":
