@@ -81,7 +81,7 @@ def test_train_value_out_of_bounds(flags, needle, capsys, tmp_path):
 @pytest.mark.parametrize("pair, needle", [
     ("timestep=nan", "timestep"), ("max_episode_steps=-1", "max_episode_steps"), ("nthread=-3", "nthread"),
     ("clip_obs=-1", "clip_obs"), ("obs_noise=[1e9,1e9]", "obs_noise"), ("env_spacing=0", "env_spacing=0"),
-    ("obs_frame=banana", "unknown obs_frame 'banana'"),
+    ("obs_frame=banana", "unknown obs_frame 'banana'"), ("hand_start=isaac", "unknown hand_start 'isaac'"),
 ])
 def test_env_value_out_of_bounds(pair, needle, capsys, tmp_path):
     one_line(capsys, ["train", "--task", "open_scissors", "--method", "ppo", "--num-envs", "1", "--no-progress",

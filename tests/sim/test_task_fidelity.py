@@ -228,3 +228,40 @@ def test_train_preset_thesis_maps_to_the_thesis_state_and_old_noise_stays_reacha
     assert old.cfg.obs_noise == (0.0, 0.002) and old.cfg.action_noise == (0.0, 0.05)
     cfg, *_ = TrainCmd.from_args(["--task", "open_scissors", "--preset", "small"], "t")._config()
     assert dexteach.make_vec(cfg.task, 1, **cfg.env_kwargs).cfg.obs_layout == "default"
+
+
+# ---- hand_start: the reference's start positions as an option -----------------------------------------------------
+REFERENCE_STARTS = {  # Bi-DexHands' hand actor positions (right, left), docs/simulator.md
+    "grasp_and_place": ((0.55, 0.2, 0.8), (0.55, -0.2, 0.8)),
+    "open_scissors": ((0.55, 0.2, 0.8), (0.55, -0.2, 0.8)),
+    "close_door": ((0.9, 0.5, 0.6), (0.9, -0.5, 0.6)),
+    "close_door-outward": ((0.55, 0.2, 0.6), (0.55, -0.2, 0.6)),
+    "swing_cup": ((0.35, 0.2, 0.8), (0.35, -0.2, 0.8)),
+}
+
+
+def _mounts(env) -> np.ndarray:
+    """World positions of the two hand mounts at reset (right, left)."""
+    from dexteach.sim import constants as C
+
+    d = env.backend.data(0)
+    return np.stack([d.xpos[env.model.body(C.name(hand, "hand mount")).id] for hand in C.HANDS])
+
+
+@pytest.mark.parametrize("task,kw", VARIANTS, ids=IDS)
+def test_hand_start_reference_puts_the_hands_where_bi_dexhands_does(task, kw):
+    own = dexteach.make_vec(task, 1, **kw)
+    ref = dexteach.make_vec(task, 1, hand_start="reference", **kw)
+    own.reset(), ref.reset()
+    key = task + ("-" + "-".join(kw.values()) if kw else "")
+    np.testing.assert_allclose(_mounts(ref), REFERENCE_STARTS[key], atol=1e-9)
+    np.testing.assert_allclose(_mounts(own), [p.pos for p in own.placements().values()], atol=1e-9)
+    differs = not np.allclose(_mounts(own), _mounts(ref))
+    assert differs == (key in ("open_scissors", "close_door", "swing_cup"))  # the others start where Bi-DexHands does
+    for hand in ("right", "left"):  # same orientation: only the position is the option's
+        assert np.allclose(own.placements()[hand].quat(), ref.hand_placements()[hand].quat())
+    if key == "close_door":  # the reference pose starts 0.37 m from our bars; with the reference door 0.64 / 0.76
+        assert (ref.quantities().dist < 1.4 * ref.reach_threshold).all()
+        high = dexteach.make_vec(task, 1, hand_start="reference", physics="reference")
+        high.reset()
+        np.testing.assert_allclose(high.quantities().dist[0].numpy(), [0.636, 0.756], atol=0.01)

@@ -89,7 +89,7 @@ class BimanualTask(ABC):
         self.build_scene(spec)
         objects.combine_friction(spec, self.cfg.friction_combine)  # the objects' geoms, before the hands come
         for hand in C.HANDS:
-            rig.add_hand(spec, hand, self.placements()[hand], forearm_collision=self.cfg.forearm_collision,
+            rig.add_hand(spec, hand, self.hand_placements()[hand], forearm_collision=self.cfg.forearm_collision,
                          linear_damping=self.cfg.base_linear_damping, angular_damping=self.cfg.base_angular_damping)
         rig.add_body_sensors(spec, self.object_body)
         for site in self.handle_sites:
@@ -130,6 +130,14 @@ class BimanualTask(ABC):
     @abstractmethod
     def placements(self) -> dict[str, rig.HandPlacement]:
         """Start poses of the two hand mounts."""
+
+    def reference_placements(self) -> dict[str, rig.HandPlacement]:
+        """Bi-DexHands' start poses (``hand_start='reference'``); by default the task's own, where they agree."""
+        return self.placements()
+
+    def hand_placements(self) -> dict[str, rig.HandPlacement]:
+        """The start poses in use: `placements` or, with ``hand_start='reference'``, `reference_placements`."""
+        return self.reference_placements() if self.cfg.hand_start == "reference" else self.placements()
 
     def add_sensors(self, spec: mujoco.MjSpec) -> None:  # noqa: B027 - optional hook
         """Extra sensors a task needs beyond the object pose and the two handle points."""

@@ -107,6 +107,15 @@ class CloseDoor(BimanualTask):
             "left": rig.HandPlacement((1.0, -0.56, 0.6), fingers=(-1, 0, 0), palm=(0, 1, 0)),
         }
 
+    def reference_placements(self) -> dict[str, rig.HandPlacement]:
+        """Outward: ours; inward: the reference's (0.9, +-0.5, 0.6), nearer the bars than ours."""
+        if self.outward:
+            return self.placements()
+        return {
+            "right": rig.HandPlacement((0.9, 0.5, 0.6), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.9, -0.5, 0.6), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+        }
+
     def home_qpos(self, qpos0: np.ndarray) -> np.ndarray:
         """Both leaves fully open (pi/2), as the reference resets them."""
         for hand in ("right", "left"):

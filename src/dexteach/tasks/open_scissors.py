@@ -65,6 +65,13 @@ class OpenScissors(BimanualTask):
             "left": rig.HandPlacement((0.55, -0.12, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
         }
 
+    def reference_placements(self) -> dict[str, rig.HandPlacement]:
+        """The reference's (0.55, +-0.2, 0.8), 8 cm further out than ours (over its larger handle rings)."""
+        return {
+            "right": rig.HandPlacement((0.55, 0.2, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
+            "left": rig.HandPlacement((0.55, -0.2, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
+        }
+
     def _resolve(self) -> None:
         super()._resolve()
         self._hinge_q = int(self.model.jnt_qposadr[self.model.joint("scissors_hinge").id])

@@ -81,6 +81,13 @@ class SwingCup(BimanualTask):
             "left": rig.HandPlacement((0.45, -0.18, 0.80), fingers=(-1, 0, 0), palm=(0, 1, 0)),
         }
 
+    def reference_placements(self) -> dict[str, rig.HandPlacement]:
+        """The reference's (0.35, +-0.2, 0.8), closer to the cup and higher than ours."""
+        return {
+            "right": rig.HandPlacement((0.35, 0.2, 0.8), fingers=(-1, 0, 0), palm=(0, -1, 0)),
+            "left": rig.HandPlacement((0.35, -0.2, 0.8), fingers=(-1, 0, 0), palm=(0, 1, 0)),
+        }
+
     def goal_pose(self) -> np.ndarray:
         """Start position, start orientation turned by the goal angle about z."""
         q = np.zeros(4)
