@@ -57,6 +57,8 @@ def runs(root: Path) -> list[dict]:
         out.append({"dir": str(run), "task": cfg["task"], "variant": _variant(cfg), "seed": cfg.get("seed"),
                     "num_envs": cfg.get("num_envs"), "reward": env.get("reward"), "physics": env.get("physics"),
                     "ppo_mode": cfg.get("ppo", {}).get("mode"), "last_steps": rows[-1]["env_steps"] if rows else 0,
+                    "extra": " ".join(f"{k}={v}" for k, v in sorted(env.items())
+                                      if k not in ("reward", "physics", "variant", "backend", "nthread", "preset")),
                     "at": at})
     return out
 
@@ -82,8 +84,8 @@ def _ref_cell(key: tuple[str, str], steps: int) -> str:
 
 def table(entries: list[dict]) -> str:
     """The markdown table: one row per run and step count."""
-    lines = ["| task | variant | seed | env steps | Bi-DexHands PPO (10 seeds: mean, min..max) | dexteach return "
-             "| success | verdict | run |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | variant | other env settings | seed | env steps | Bi-DexHands PPO (10 seeds: mean, min..max) "
+             "| dexteach return | success | verdict | run |", "|---|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
         key = (e["task"], e["variant"])
         for steps in STEPS:
@@ -95,7 +97,8 @@ def table(entries: list[dict]) -> str:
                 ret = row.get("mean_episode_return")
                 ours = "-" if ret is None else f"{ret:.1f}"
                 succ = "-" if row.get("success_rate") is None else f"{row['success_rate']:.2f}"
-            lines.append(f"| {e['task']} | {e['variant'] or '-'} | {e['seed']} | {steps / 1e6:.0f} M | "
+            lines.append(f"| {e['task']} | {e['variant'] or '-'} | {e['extra'] or '-'} | {e['seed']} | "
+                         f"{steps / 1e6:.0f} M | "
                          f"{_ref_cell(key, steps)} | {ours} | {succ} | {verdict(key, steps, ret)} | {e['dir']} |")
     return "\n".join(lines)
 
