@@ -93,6 +93,7 @@ def test_env_value_out_of_bounds(pair, needle, capsys, tmp_path):
     ("close_door", "door_handle_height=5", "door_handle_height=5: expected a finite float in (0, 2]"),
     ("swing_cup", "cup_mass=-1", "cup_mass=-1: expected a finite float in (0, 100]"),
     ("open_scissors", "base_linear_damping=1e300", "base_linear_damping=1e+300: expected a finite float in [0,"),
+    ("open_scissors", "scissors_geometry=partnet", "unknown scissors_geometry 'partnet'"),
 ])
 def test_physics_field_out_of_bounds(task, pair, needle, capsys, tmp_path):
     """The physics-set fields (i22) have bounds too: a zero density or mass, a door 5 m up, a damping of 1e300."""

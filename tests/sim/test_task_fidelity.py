@@ -265,3 +265,30 @@ def test_hand_start_reference_puts_the_hands_where_bi_dexhands_does(task, kw):
         high = dexteach.make_vec(task, 1, hand_start="reference", physics="reference")
         high.reset()
         np.testing.assert_allclose(high.quantities().dist[0].numpy(), [0.636, 0.756], atol=0.01)
+
+
+# ---- the reference scissors (scissors_geometry='reference') -------------------------------------------------------
+def test_reference_scissors_put_the_reward_points_where_bi_dexhands_computes_them():
+    """World points of the reference's handle offsets (link_0 + 0.2 x - 0.1 z, link_1 + 0.15 x + 0.1 z), computed
+    from its URDF chain: (0.152, -0.032) and (0.150, -0.100) closed, the right one at (0.151, 0.033) at -0.3 rad."""
+    env = dexteach.make_vec("open_scissors", 1, scissors_geometry="reference", hand_start="reference",
+                            physics="reference")
+    env.reset()
+    m, d = env.model, env.backend.data(0)
+    right, left = (d.site_xpos[m.site(f"scissors_handle_{h}").id] for h in ("right", "left"))
+    np.testing.assert_allclose(right[:2], [0.1520, -0.0317], atol=5e-4)
+    np.testing.assert_allclose(left[:2], [0.1499, -0.1001], atol=5e-4)
+    assert m.body_subtreemass[m.body("scissors").id] == pytest.approx(0.208)
+    # the reference's sums (1.51, 1.24 with its points at z 0.6; ours rest 8 mm higher, on the table)
+    np.testing.assert_allclose(env.quantities().dist[0].numpy(), [1.51, 1.24], atol=0.015)
+    hinge = m.jnt_qposadr[m.joint("scissors_hinge").id]
+    z0 = d.xpos[m.body("scissors").id][2]
+    for _ in range(30):  # at rest on the table, still closed
+        env.step(torch.zeros(1, 52))
+    assert abs(d.xpos[m.body("scissors").id][2] - z0) < 1e-3 and d.qpos[hinge] == pytest.approx(-0.59, abs=1e-3)
+    d.qpos[hinge] = -0.3
+    mujoco.mj_kinematics(m, d)
+    np.testing.assert_allclose(d.site_xpos[m.site("scissors_handle_right").id][:2] - d.xpos[m.body("scissors").id][:2],
+                               [0.1508 + 0.069825, 0.0329 + 0.00342], atol=1e-3)
+    own = dexteach.make_vec("open_scissors", 1)
+    assert own.model.body_subtreemass[own.model.body("scissors").id] == pytest.approx(0.114, abs=1e-3)

@@ -52,11 +52,11 @@ def combine_friction(spec: mujoco.MjSpec, rule: str) -> None:
 
 @functools.cache
 def nominal_mass(builder: Callable[..., None]) -> float:
-    """Mass in kg of the object `scissors` or `cup` builds at its own density 500, from a compiled copy."""
+    """Mass in kg of the object `scissors`, `scissors_reference` or `cup` builds at its own density 500."""
     spec = mujoco.MjSpec()
     builder(spec, (0.0, 0.0, 0.0))
     model = spec.compile()
-    return float(model.body_subtreemass[model.body(builder.__name__).id])
+    return float(model.body_subtreemass[1])  # the builder's one top-level body
 
 
 def _density(builder: Callable[..., None], mass: float | None) -> float:
@@ -137,6 +137,56 @@ def scissors(spec: mujoco.MjSpec, pos: tuple[float, float, float], *, closed: fl
     _geom(moving, name="scissors_ring_moving", type=G.mjGEOM_BOX, size=ring, pos=[0.11, 0.045, 0], rgba=red,
           density=density)
     moving.add_site(name="scissors_handle_right", pos=[0.11, 0.045, 0.0], size=[0.005] * 3, group=3)
+
+
+#: Bi-DexHands' scissors (PartNet-Mobility 10495 at scale 0.3) as boxes fitted to its six convex hulls (each
+#: within about 1 cm, top view), in the frame of the pivot with x towards the hands, as (name, pos, yaw in
+#: degrees, half sizes); the moving half's at its hinge angle 0, where the URDF models the halves 34 degrees
+#: open. Measured from the OBJ vertices through the URDF chain (docs/simulator.md, open_scissors).
+REFERENCE_SCISSORS_FIXED = (
+    ("blade_fixed", (-0.0820, 0.0202, -0.00252), -15.11, (0.1464, 0.0144, 0.00266)),
+    ("ring_fixed", (0.1825, -0.0872, -0.00184), -6.71, (0.0565, 0.0366, 0.00594)),
+    ("shank_fixed", (0.0912, -0.0540, -0.00184), -27.42, (0.0580, 0.0254, 0.00594)),
+)
+REFERENCE_SCISSORS_MOVING = (
+    ("blade_moving", (-0.0783, -0.0232, 0.00279), 21.42, (0.1517, 0.0160, 0.00265)),
+    ("ring_moving", (0.1812, 0.1059, 0.00204), 13.93, (0.0589, 0.0352, 0.00594)),
+    ("shank_moving", (0.0922, 0.0633, 0.00204), 30.19, (0.0572, 0.0240, 0.00594)),
+)
+#: The reference's reward points (``link_0`` + 0.2 x - 0.1 z, ``link_1`` + 0.15 x + 0.1 z) in the same frames.
+REFERENCE_SCISSORS_HANDLES = {"right": (0.2, 0.1, 0.0), "left": (0.2198, -0.0966, 0.0)}
+REFERENCE_SCISSORS_LOWEST = 0.00778  # the fixed handle's underside below the pivot plane
+
+
+def scissors_reference(spec: mujoco.MjSpec, pivot: tuple[float, float, float], *, closed: float = -0.59,
+                       mass: float | None = None, hinge_damping: float = 0.02) -> None:
+    """Bi-DexHands' scissors: 0.51 m long, handle rings about 0.22 x 0.12 m, from `REFERENCE_SCISSORS_FIXED`.
+
+    Same names and conventions as `scissors` (body ``scissors`` with the free joint at the pivot ``pivot``,
+    hinge ``scissors_hinge`` about +z reading ``closed`` when closed, sites ``scissors_handle_right`` /
+    ``scissors_handle_left`` at the reference's reward points). ``mass``: total kg, spread by volume (None:
+    density 500, 0.214 kg; the reference's hulls at density 500: 0.208).
+    """
+    boxes = REFERENCE_SCISSORS_FIXED + REFERENCE_SCISSORS_MOVING
+    screw = (0.0063, 0.0053)  # radius, half height
+    volume = sum(8 * hx * hy * hz for *_, (hx, hy, hz) in boxes) + math.pi * screw[0] ** 2 * 2 * screw[1]
+    density = 500.0 if mass is None else mass / volume
+    grey, red = [0.7, 0.72, 0.75, 1], [0.85, 0.2, 0.2, 1]
+    body = spec.worldbody.add_body(name="scissors", pos=list(pivot))
+    body.add_freejoint(name="scissors_free")
+    moving = body.add_body(name="scissors_moving", pos=[0, 0, 0], quat=_yaw_quat(closed))
+    moving.add_joint(name="scissors_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], ref=closed,
+                     range=[-0.5969, 0.4], limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=hinge_damping)
+    for parent, parts in ((body, REFERENCE_SCISSORS_FIXED), (moving, REFERENCE_SCISSORS_MOVING)):
+        for name, pos, yaw, half in parts:
+            _geom(parent, name=f"scissors_{name}", type=G.mjGEOM_BOX, size=list(half), pos=list(pos),
+                  quat=_yaw_quat(math.radians(yaw)), rgba=grey if name.startswith("blade") else red,
+                  density=density)
+    _geom(body, name="scissors_screw", type=G.mjGEOM_CYLINDER, size=[screw[0], screw[1], 0], pos=[0, 0, 0.0001],
+          rgba=grey, density=density)
+    for hand, parent in (("right", moving), ("left", body)):
+        parent.add_site(name=f"scissors_handle_{hand}", pos=list(REFERENCE_SCISSORS_HANDLES[hand]), size=[0.005] * 3,
+                        group=3)
 
 
 def door(spec: mujoco.MjSpec, *, opens_towards: float = 1.0, bottom: float = 0.15, handle_height: float = 0.6,

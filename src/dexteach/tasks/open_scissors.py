@@ -8,7 +8,7 @@ Fails when a hand's eq. 20 distance reaches 1.75 m. 150 steps. 417 dims.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import mujoco
 import torch
@@ -21,6 +21,9 @@ from dexteach.tasks.config import TaskConfig
 
 TABLE_TOP = 0.6
 PIVOT = (-0.05, 0.0, TABLE_TOP + 0.006)
+#: The reference scissors' pivot: where the PartNet hinge sits with the object's root at (0, 0, 0.6), yaw 1.57,
+#: raised 7.8 mm so that the scissors rest on the table (the reference starts them half inside it).
+REFERENCE_PIVOT = (-0.069825, -0.00342, TABLE_TOP + objects.REFERENCE_SCISSORS_LOWEST + 0.0002)
 
 
 @dataclass
@@ -32,11 +35,17 @@ class ScissorsConfig(TaskConfig):
     on the PartNet hulls)."""
     scissors_hinge_damping: float | None = None
     """Hinge damping, N m s/rad (dexteach 0.02; reference 0: its URDF joint has no dynamics)."""
+    scissors_geometry: Literal["dexteach", "reference"] = "dexteach"
+    """``dexteach``: our scissors (0.40 m, handle plates 0.11 x 0.06 m, reward points 0.166 m from the pivot);
+    ``reference``: Bi-DexHands' PartNet scissors as fitted boxes (0.51 m, handle rings about 0.22 x 0.12 m, its
+    reward points 0.29 m from the pivot, `dexteach.sim.objects.scissors_reference`). Not part of ``physics``:
+    geometry, for the reference-PPO check."""
 
     def physics_values(self) -> dict[str, Any]:
-        """The scissors' physics fields."""
+        """The scissors' physics fields (the dexteach mass: density 500 on the chosen geometry)."""
         ref = self.physics == "reference"
-        return {**super().physics_values(), "scissors_mass": 0.208 if ref else objects.nominal_mass(objects.scissors),
+        builder = objects.scissors_reference if self.scissors_geometry == "reference" else objects.scissors
+        return {**super().physics_values(), "scissors_mass": 0.208 if ref else objects.nominal_mass(builder),
                 "scissors_hinge_damping": 0.0 if ref else 0.02}
 
 
@@ -56,7 +65,11 @@ class OpenScissors(BimanualTask):
     def build_scene(self, spec: mujoco.MjSpec) -> None:
         """Narrow table and the scissors."""
         objects.table(spec, (0.5, 1.0), TABLE_TOP)
-        objects.scissors(spec, PIVOT, mass=self.cfg.scissors_mass, hinge_damping=self.cfg.scissors_hinge_damping)
+        if self.cfg.scissors_geometry == "reference":
+            objects.scissors_reference(spec, REFERENCE_PIVOT, mass=self.cfg.scissors_mass,
+                                       hinge_damping=self.cfg.scissors_hinge_damping)
+        else:
+            objects.scissors(spec, PIVOT, mass=self.cfg.scissors_mass, hinge_damping=self.cfg.scissors_hinge_damping)
 
     def placements(self) -> dict[str, rig.HandPlacement]:
         """Palms down over the handle rings."""
