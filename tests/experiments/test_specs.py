@@ -90,3 +90,25 @@ def test_extends_overlays_tables_key_by_key_and_never_inherits_the_name(tmp_path
     (tmp_path / "base.toml").write_text("budget = 3\n" + (tmp_path / "base.toml").read_text())
     with pytest.raises(DexteachError, match=r"base.toml: unknown key 'budget'"):  # the base's own mistake
         load_spec(sub / "long.toml")
+
+
+REFERENCE_SPECS = sorted(p.stem for p in SPECS.glob("reference-ppo*.toml"))
+
+
+@pytest.mark.parametrize("name", REFERENCE_SPECS)
+def test_reference_ppo_specs_run_the_reference_settings_and_their_2m_steps_continue_them(name):
+    """Issue 22's check: 2048 envs x 8 steps, 62 iterations (1 M) or 123 (2 M) on the same trial dirs, the
+    reference reward and physics, and env settings every task of the spec accepts."""
+    from dexteach.tasks import TASKS
+    from dexteach.tasks.config import build_config
+
+    spec = load_spec(SPECS / f"{name}.toml")
+    assert spec.trials and {t.num_envs for t in spec.trials} == {2048}
+    assert {t.iterations for t in spec.trials} == ({123} if name.endswith("-2m") else {62})
+    for t in spec.trials:
+        assert t.method == "ppo" and t.cfg["ppo.mode"] == "reference" and t.preset == "thesis"
+        assert (t.env["reward"], t.env["physics"]) == ("bidexhands", "reference")
+        build_config(TASKS[t.task].config_type, {k: v for k, v in t.env.items()})
+    if name.endswith("-2m"):
+        one = load_spec(SPECS / f"{name[:-3]}.toml")
+        assert spec.name == one.name and [t.identity() for t in spec.trials] == [t.identity() for t in one.trials]
