@@ -1,7 +1,8 @@
 """`dexteach experiment run | status | report` through the CLI, with a local Ray, at tiny budgets.
 
 The grid (toy + open_scissors, ppo + ibc-rl, one seed; the scissors demos come from the spec's prepare step)
-runs once per module; the kill test SIGKILLs the runner after a trial's first checkpoint and runs it again.
+runs once per module; the kill test stops the runner with SIGTERM after a trial's first checkpoint (the trial
+checkpoints its last iteration) and runs it again.
 The kill test waits on events (a checkpoint and metrics lines, the first run's processes gone), never on a
 duration, so a loaded machine only makes it slower; `HANG_S` only stops a hang.
 """
@@ -211,28 +212,47 @@ def killed(tmp_path_factory):
     save_npz(root / "bad.npz", ArrayDemos(np.zeros((3, 10)), np.zeros((3, 2)), np.zeros(3), np.zeros(3), task="toy"))
     spec.write_text(KILL.format(bad=root / "bad.npz"))
     run = out / "toy/ppo/seed0"
+    log = (root / "first.err").open("w")
     first = subprocess.Popen([sys.executable, "-m", "dexteach.cli", "experiment", "run", str(spec), "--out", str(out)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    try:  # kill after the first checkpoint (iteration 2) and at least one more iteration, which the kill may lose
+                             stdout=subprocess.DEVNULL, stderr=log, start_new_session=True)
+    try:  # stop it after the first checkpoint (iteration 2) and at least one more iteration, which must not be lost
         wait_until(lambda: (run / "checkpoint.pt").is_file() and len(iterations(run, in_flight=True)) >= 3,
                    "checkpoint and 3 iterations of toy/ppo", first)
+        os.kill(first.pid, signal.SIGTERM)
+        rc = first.wait(timeout=HANG_S)
     except BaseException:
         os.killpg(first.pid, signal.SIGKILL)  # its Ray with it
         raise
-    os.kill(first.pid, signal.SIGKILL)
-    first.wait()
-    # the Ray workers notice their driver's death and the trials' train children die with them: wait for that
-    # (the first run's session, which start_new_session made the runner's), so no trainer of it is left
+    # the runner waited for its trials' checkpoints; wait for the rest of its Ray (the first run's session, which
+    # start_new_session made the runner's), so no trainer of it is left
     wait_until(lambda: not _alive_in_session(first.pid, ("dexteach.cli", "ray::run_trial", "ray::IDLE",
                                                          "default_worker.py")), "end of the first run's trials")
-    at_kill, done_at_kill = iterations(run, in_flight=True), (run / "done.json").exists()  # a torn line is lost
+    lines = (run / "metrics.jsonl").read_text().splitlines(keepends=True)
+    at_kill, done_at_kill = iterations(run, in_flight=True), (run / "done.json").exists()
+    stopped = {"rc": rc, "stderr": (root / "first.err").read_text(), "lines": lines}
     second = cli("experiment", "run", spec, "--out", out, timeout=HANG_S)
     status = cli("experiment", "status", out, timeout=HANG_S)
-    return run, at_kill, done_at_kill, second, status
+    return run, at_kill, done_at_kill, second, status, stopped
+
+
+def test_sigterm_stops_the_run_with_one_line_and_its_trial_checkpoints_its_last_iteration(killed):
+    run, at_kill, _, second, _, stopped = killed
+    assert stopped["rc"] == 128 + signal.SIGTERM, stopped["stderr"][-2000:]
+    assert "SIGTERM received" not in stopped["stderr"]  # Ray's native handler (a C stack) did not run
+    assert "stopped by SIGTERM" in stopped["stderr"].splitlines()[-1]
+    assert "re-run the same command to resume" in stopped["stderr"].splitlines()[-1]
+    log = (run / "train.log").read_text().split("--- attempt 2")[0]
+    assert "SIGTERM: stopping after this iteration with a checkpoint" in log and "dexteach train: stopped" in log
+    # nothing lost: the resumed attempt kept every iteration logged before the stop, line for line (a redone
+    # iteration would log its own timing), and went on from the one after
+    assert at_kill == list(range(1, len(at_kill) + 1))
+    kept = [line for line in stopped["lines"] if '"env_steps"' in line]
+    now = [line for line in (run / "metrics.jsonl").read_text().splitlines(keepends=True) if '"env_steps"' in line]
+    assert now[: len(kept)] == kept and len(kept) == len(at_kill)
 
 
 def test_killed_trial_resumes_from_its_checkpoint(killed):
-    run, at_kill, done_at_kill, second, status = killed
+    run, at_kill, done_at_kill, second, status, _ = killed
     assert 3 <= len(at_kill) < 60 and not done_at_kill
     assert "(was interrupted)" in second.stderr and "resumed from its checkpoint" in second.stderr
     assert "toy/ppo/seed0: done" in second.stderr
@@ -246,7 +266,7 @@ def test_killed_trial_resumes_from_its_checkpoint(killed):
 
 
 def test_failing_trial_is_retried_by_ray_then_reported_failed(killed):
-    run, _, _, second, status = killed
+    run, _, _, second, status, _ = killed
     assert second.returncode == 1
     bad = run.parent.parent / "ibc-rl" / "seed0"
     second_run_attempts = (bad / "train.log").read_text().count("--- attempt")

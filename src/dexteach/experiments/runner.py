@@ -23,6 +23,8 @@ import fcntl
 import json
 import os
 import shlex
+import signal
+import socket
 import subprocess
 import sys
 import time
@@ -32,7 +34,8 @@ from typing import Any
 from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Spec, Trial, check_demo_files, demo_file
-from dexteach.experiments.trial import DONE, check_identity, run_trial, trial_state
+from dexteach.experiments.trial import DONE, STATE, check_identity, run_trial, trial_state
+from dexteach.proc import pid_alive
 from dexteach.threads import available_cores
 
 EXPERIMENT = "experiment.json"
@@ -168,9 +171,61 @@ def select_trials(trials: list[Trial], only: list[str]) -> set[str]:
     return keep
 
 
+STOP_WAIT_S = 900.0  # how long a stopped run waits for its trials' last iteration and checkpoint
+
+
+class _StopSignals:
+    """SIGTERM and SIGINT set `signum` (the run loop then stops) instead of killing the driver mid-write."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old = {sig: signal.signal(sig, self._on) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    def _on(self, signum: int, _frame: Any) -> None:
+        self.signum = self.signum or signum
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _stop_trials(ray: Any, spec: Spec, out: Path, refs: dict[Any, Trial], signum: int) -> None:
+    """Stop the running trials after their current iteration, each with a checkpoint, and wait for them.
+
+    This host's trainers get SIGTERM from here (their pid is in the trial's state file); the others through
+    ``ray.cancel``, which `run_trial` turns into a SIGTERM of its child. Waits at most `STOP_WAIT_S`; a second
+    signal stops the wait (the trainers still checkpoint and exit on their own).
+    """
+    host = socket.gethostname()
+    for ref, t in refs.items():
+        state = rundir.read_json_or_none(out / t.key / STATE) or {}
+        child = state.get("child")
+        if state.get("state") == "running" and state.get("host") == host and rundir.is_int(child):
+            if pid_alive(child):
+                os.kill(child, signal.SIGTERM)
+        else:
+            ray.cancel(ref)
+    if refs:
+        print(f"experiment {spec.name}: {signal.Signals(signum).name}: stopping {len(refs)} running trial(s) "
+              "after their current iteration (each writes a checkpoint)", file=sys.stderr, flush=True)
+    end = time.monotonic() + STOP_WAIT_S
+    waiting = _StopSignals()
+    try:
+        pending = list(refs)
+        while pending and time.monotonic() < end and not waiting.signum:
+            _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
+    finally:
+        waiting.restore()
+
+
 def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parallel: int | None = None,
                    poll_s: float = 1.0, only: list[str] | None = None) -> int:
-    """Run the unfinished trials `only` selects (default: all) into `out`; 0 when done, 1 if any failed."""
+    """Run the unfinished trials `only` selects (default: all) into `out`; 0 when done, 1 if any failed.
+
+    SIGTERM or SIGINT stops the run: the running trials checkpoint after their current iteration, the driver
+    waits for them (`STOP_WAIT_S`) and returns 128 + the signal's number, as `dexteach train` does.
+    """
     chosen = select_trials(spec.trials, only) if only else {t.key for t in spec.trials}
     selected = [t for t in spec.trials if t.key in chosen]
     for t in spec.trials:
@@ -215,8 +270,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     for t in todo:
         progress.say(t.key, "queued", _was(out / t.key, states[t.key], t.iterations))
     pending, refs, failed, cwd = list(todo), {}, 0, os.getcwd()
+    stop = _StopSignals()  # after ray.init, whose own SIGTERM handler prints a native stack and kills the trials
     try:
-        while pending or refs:
+        while (pending or refs) and not stop.signum:
             while pending and len(refs) < cap:
                 t = pending.pop(0)
                 refs[task.remote(dataclasses.asdict(t), str((out / t.key).absolute()), threads, cwd)] = t
@@ -226,14 +282,31 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
                 t = refs.pop(ref)
                 try:
                     result = ray.get(ref)
+                    if result.get("state") == "stopped":  # a signal stopped the trial's trainer, not us: go on
+                        if not stop.signum:
+                            pending.append(t)
+                            progress.say(t.key, "queued", f"(stopped by a signal at iteration "
+                                                          f"{result.get('iteration')}; resuming)")
+                        continue
                     progress.say(t.key, "done", f"({result.get('wall_s', 0):.0f} s)")
                 except Exception as exc:  # Ray re-raised the trial's last failure after its retries
                     failed += 1
                     progress.say(t.key, "failed", str(exc).strip().splitlines()[-1][:300])
         progress.poll()
+        if stop.signum:
+            _stop_trials(ray, spec, out, refs, stop.signum)
     finally:
         progress.close()
         ray.shutdown()
+        stop.restore()
+    if stop.signum:
+        done = sum(trial_state(out / t.key, t.iterations) == "done" for t in spec.trials)
+        left = [t.key for t in refs.values() if trial_state(out / t.key, t.iterations) == "running"]
+        tail = f"; still stopping: {', '.join(left)}" if left else ""
+        print(f"experiment {spec.name}: stopped by {signal.Signals(stop.signum).name} ({done} of "
+              f"{len(spec.trials)} trials done{tail}); re-run the same command to resume", file=sys.stderr,
+              flush=True)
+        return 128 + stop.signum
     done = sum(trial_state(out / t.key, t.iterations) == "done" for t in spec.trials)  # from the files, as status
     rest = len(spec.trials) - done - failed
     print(f"experiment {spec.name}: {done} of {len(spec.trials)} trials done"

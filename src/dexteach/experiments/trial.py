@@ -2,8 +2,9 @@
 
 A trial runs as a subprocess ``python -m dexteach.cli train ...`` (the command a user would type, saved in
 ``trial.json``): its thread variables are set before torch and MuJoCo load, its output goes to ``train.log``, a
-crash in native code fails only that process, and the child dies with the Ray worker that started it (Linux
-``PR_SET_PDEATHSIG``), so a killed experiment leaves no orphan writing into the run dir.
+crash in native code fails only that process, and the child gets SIGTERM when the Ray worker that started it
+dies (Linux ``PR_SET_PDEATHSIG``): it writes a checkpoint after its current iteration and exits, as on a
+SIGTERM of its own, so a stopped or killed experiment loses no iteration and leaves no orphan running.
 
 Files in a trial dir besides the run's own (`dexteach.rundir`: config, metrics, checkpoint, lock ...):
 ``trial.json`` (the trial's identity and last command), ``state.json`` (running / failed, attempt, host, pid),
@@ -17,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -27,9 +29,10 @@ from typing import Any
 from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Trial
-from dexteach.proc import die_with_parent, pid_alive
+from dexteach.proc import die_with_parent_by, pid_alive
 
 DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
+STOPPED_RC = (128 + signal.SIGTERM, 128 + signal.SIGINT)  # `dexteach train` stopped by a signal, checkpointed
 KEEP_ON_RESTART = {TRIAL, STATE, LOG}
 
 
@@ -100,6 +103,9 @@ def _fresh_start(run_dir: Path) -> None:
 def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str | None = None) -> dict[str, Any]:
     """Run (or resume) one trial to its budget; write done.json; raise on failure so Ray retries it.
 
+    A child stopped by SIGTERM or SIGINT (it checkpointed) is no failure: state ``stopped``, nothing raised, so
+    Ray does not retry it; the driver resumes it or, when the driver itself is stopping, leaves it.
+
     ``cwd``: where the ``dexteach train`` child runs (the driver's working directory, so the trial's relative demo
     paths resolve as in the spec; default: this process's).
     """
@@ -121,12 +127,21 @@ def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str |
         log.write(f"--- attempt {attempt} on {socket.gethostname()}: dexteach {' '.join(argv)}\n")
         log.flush()
         child = subprocess.Popen([sys.executable, "-m", "dexteach.cli", *argv], stdout=log,
-                                 stderr=subprocess.STDOUT, env=env, cwd=cwd, preexec_fn=die_with_parent)
+                                 stderr=subprocess.STDOUT, env=env, cwd=cwd,
+                                 preexec_fn=die_with_parent_by(signal.SIGTERM))  # checkpoints, then exits
         rundir.write_json(out / STATE, {"state": "running", "attempt": attempt, "host": socket.gethostname(),
                                   "pid": os.getpid(), "child": child.pid, "resumed": resume, "since": t0})
-        rc = child.wait()
+        try:
+            rc = child.wait()
+        except KeyboardInterrupt:  # ray.cancel from a stopping driver on another host: stop the child cleanly
+            child.send_signal(signal.SIGTERM)
+            rc = child.wait()
     row = rundir.last_row(out)
     reached = -1 if row is None else int(row["iteration"])
+    if rc in STOPPED_RC and reached < trial.iterations:  # stopped by a signal after a checkpoint: no failure
+        rundir.write_json(out / STATE, {"state": "stopped", "attempt": attempt, "host": socket.gethostname(),
+                                        "exit": rc, "iteration": reached})
+        return {"key": trial.key, "state": "stopped", "iteration": reached}
     if rc != 0 or reached < trial.iterations:
         tail = (out / LOG).read_text(errors="replace").strip().splitlines()[-1:] or [""]
         rundir.write_json(out / STATE, {"state": "failed", "attempt": attempt, "host": socket.gethostname(),
