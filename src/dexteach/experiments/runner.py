@@ -197,15 +197,20 @@ def _stop_trials(ray: Any, spec: Spec, out: Path, refs: dict[Any, Trial], signum
     ``ray.cancel``, which `run_trial` turns into a SIGTERM of its child. Waits at most `STOP_WAIT_S`; a second
     signal stops the wait (the trainers still checkpoint and exit on their own).
     """
-    host = socket.gethostname()
-    for ref, t in refs.items():
-        state = rundir.read_json_or_none(out / t.key / STATE) or {}
-        child = state.get("child")
-        if state.get("state") == "running" and state.get("host") == host and rundir.is_int(child):
-            if pid_alive(child):
-                os.kill(child, signal.SIGTERM)
-        else:
-            ray.cancel(ref)
+    host, signalled, cancelled = socket.gethostname(), set(), set()
+
+    def signal_trainers(pending: list[Any]) -> None:
+        for ref in pending:  # read again at every poll: an attempt may have started since
+            state = rundir.read_json_or_none(out / refs[ref].key / STATE) or {}
+            child = state.get("child")
+            if state.get("state") == "running" and state.get("host") == host and rundir.is_int(child):
+                if child not in signalled and pid_alive(child):
+                    signalled.add(child)
+                    os.kill(child, signal.SIGTERM)
+            elif ref not in cancelled and state.get("host", host) != host:
+                cancelled.add(ref)
+                ray.cancel(ref)
+
     if refs:
         print(f"experiment {spec.name}: {signal.Signals(signum).name}: stopping {len(refs)} running trial(s) "
               "after their current iteration (each writes a checkpoint)", file=sys.stderr, flush=True)
@@ -214,6 +219,7 @@ def _stop_trials(ray: Any, spec: Spec, out: Path, refs: dict[Any, Trial], signum
     try:
         pending = list(refs)
         while pending and time.monotonic() < end and not waiting.signum:
+            signal_trainers(pending)
             _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
     finally:
         waiting.restore()

@@ -32,7 +32,9 @@ from dexteach.experiments.spec import Trial
 from dexteach.proc import die_with_parent_by, pid_alive
 
 DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
-STOPPED_RC = (128 + signal.SIGTERM, 128 + signal.SIGINT)  # `dexteach train` stopped by a signal, checkpointed
+#: `dexteach train` stopped by SIGTERM or SIGINT: after a checkpoint (143, 130), or before its handler was set
+#: (killed by the signal: Popen's -15, -2)
+STOPPED_RC = (128 + signal.SIGTERM, 128 + signal.SIGINT, -signal.SIGTERM, -signal.SIGINT)
 KEEP_ON_RESTART = {TRIAL, STATE, LOG}
 
 
