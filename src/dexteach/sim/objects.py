@@ -142,7 +142,7 @@ def scissors(spec: mujoco.MjSpec, pos: tuple[float, float, float], *, closed: fl
 #: Bi-DexHands' scissors (PartNet-Mobility 10495 at scale 0.3) as boxes fitted to its six convex hulls (each
 #: within about 1 cm, top view), in the frame of the pivot with x towards the hands, as (name, pos, yaw in
 #: degrees, half sizes); the moving half's at its hinge angle 0, where the URDF models the halves 34 degrees
-#: open. Measured from the OBJ vertices through the URDF chain (docs/simulator.md, open_scissors).
+#: open. Measured from the OBJ vertices through the URDF chain (docs/simulator.md, the scissors table).
 REFERENCE_SCISSORS_FIXED = (
     ("blade_fixed", (-0.0820, 0.0202, -0.00252), -15.11, (0.1464, 0.0144, 0.00266)),
     ("ring_fixed", (0.1825, -0.0872, -0.00184), -6.71, (0.0565, 0.0366, 0.00594)),
