@@ -1,6 +1,7 @@
 """Physics settings against speed and stability: the measurements behind the default timestep/solver/cone.
 
     python bench/bench_physics_settings.py --task grasp_and_place --num-envs 64 --steps 600
+    python bench/bench_physics_settings.py --task open_scissors --settings default --env physics=reference
 
 For each setting: raw env-steps/s (random actions, auto-reset), unstable resets, deepest contact penetration
 and the worst joint-limit violation seen over the run.
@@ -50,11 +51,21 @@ def main() -> None:
     p.add_argument("--task", default="grasp_and_place")
     p.add_argument("--num-envs", type=int, default=64)
     p.add_argument("--steps", type=int, default=600)
+    p.add_argument("--settings", nargs="*", default=None,
+                   help="only the settings whose name starts with one of these words (default: all)")
+    p.add_argument("--env", nargs="*", default=[], help="task config overrides KEY=VALUE for every setting")
     args = p.parse_args()
     torch.set_num_threads(1)
+    extra = {}
+    for item in args.env:
+        key, _, value = item.partition("=")
+        extra[key] = json.loads(value) if value[:1] in "[{0123456789-." else value
     for name, cfg in SETTINGS.items():
-        r = run(args.task, args.num_envs, args.steps, cfg)
-        print(json.dumps({"setting": name, "task": args.task, "num_envs": args.num_envs, **r}), flush=True)
+        if args.settings and not any(name.startswith(w) for w in args.settings):
+            continue
+        r = run(args.task, args.num_envs, args.steps, {**extra, **cfg})
+        print(json.dumps({"setting": name, "task": args.task, "num_envs": args.num_envs, "env": extra, **r}),
+              flush=True)
 
 
 if __name__ == "__main__":
