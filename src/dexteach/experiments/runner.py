@@ -193,26 +193,32 @@ class _StopSignals:
 def _stop_trials(ray: Any, spec: Spec, out: Path, refs: dict[Any, Trial], signum: int) -> None:
     """Stop the running trials after their current iteration, each with a checkpoint, and wait for them.
 
-    This host's trainers get SIGTERM from here (their pid is in the trial's state file); the others through
-    ``ray.cancel``, which `run_trial` turns into a SIGTERM of its child. Waits at most `STOP_WAIT_S`; a second
-    signal stops the wait (the trainers still checkpoint and exit on their own).
+    This host's live trainers get SIGTERM from here (their pid is in the trial's state file); every other trial
+    in flight is ``ray.cancel``-ed: a queued one never starts, a running one on another node (or one starting
+    here) gets it as a KeyboardInterrupt, which `run_trial` turns into a SIGTERM of its child. Each trainer gets
+    one SIGTERM (a second would stop it without its checkpoint). Waits at most `STOP_WAIT_S`; a second signal
+    stops the wait (the trainers still checkpoint and exit on their own).
     """
-    host, signalled, cancelled = socket.gethostname(), set(), set()
+    host, signalled, cancelled, signalled_refs = socket.gethostname(), set(), set(), set()
 
     def signal_trainers(pending: list[Any]) -> None:
         for ref in pending:  # read again at every poll: an attempt may have started since
+            if ref in cancelled:  # its task stops its own child (once: a second SIGTERM would skip the checkpoint)
+                continue
             state = rundir.read_json_or_none(out / refs[ref].key / STATE) or {}
             child = state.get("child")
-            if state.get("state") == "running" and state.get("host") == host and rundir.is_int(child):
-                if child not in signalled and pid_alive(child):
+            if state.get("state") == "running" and state.get("host") == host and rundir.is_int(child) \
+                    and pid_alive(child):
+                if child not in signalled:
                     signalled.add(child)
+                    signalled_refs.add(ref)
                     os.kill(child, signal.SIGTERM)
-            elif ref not in cancelled and state.get("host", host) != host:
+            elif ref not in signalled_refs:  # queued, starting, or on another node: Ray cancels it there
                 cancelled.add(ref)
                 ray.cancel(ref)
 
     if refs:
-        print(f"experiment {spec.name}: {signal.Signals(signum).name}: stopping {len(refs)} running trial(s) "
+        print(f"experiment {spec.name}: {signal.Signals(signum).name}: stopping {len(refs)} trial(s) in flight "
               "after their current iteration (each writes a checkpoint)", file=sys.stderr, flush=True)
     end = time.monotonic() + STOP_WAIT_S
     waiting = _StopSignals()
