@@ -27,6 +27,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -179,7 +180,9 @@ class _StopSignals:
 
     def __init__(self) -> None:
         self.signum = 0
-        self._old = {sig: signal.signal(sig, self._on) for sig in (signal.SIGTERM, signal.SIGINT)}
+        self._old = {}
+        if threading.current_thread() is threading.main_thread():  # handlers can only be set there
+            self._old = {sig: signal.signal(sig, self._on) for sig in (signal.SIGTERM, signal.SIGINT)}
 
     def _on(self, signum: int, _frame: Any) -> None:
         self.signum = self.signum or signum
