@@ -167,10 +167,8 @@ def scissors_reference(spec: mujoco.MjSpec, pivot: tuple[float, float, float], *
     ``scissors_handle_left`` at the reference's reward points). ``mass``: total kg, spread by volume (None:
     density 500, 0.214 kg; the reference's hulls at density 500: 0.208).
     """
-    boxes = REFERENCE_SCISSORS_FIXED + REFERENCE_SCISSORS_MOVING
     screw = (0.0063, 0.0053)  # radius, half height
-    volume = sum(8 * hx * hy * hz for *_, (hx, hy, hz) in boxes) + math.pi * screw[0] ** 2 * 2 * screw[1]
-    density = 500.0 if mass is None else mass / volume
+    density = _density(scissors_reference, mass)
     grey, red = [0.7, 0.72, 0.75, 1], [0.85, 0.2, 0.2, 1]
     body = spec.worldbody.add_body(name="scissors", pos=list(pivot))
     body.add_freejoint(name="scissors_free")

@@ -24,6 +24,8 @@ PIVOT = (-0.05, 0.0, TABLE_TOP + 0.006)
 #: The reference scissors' pivot: where the PartNet hinge sits with the object's root at (0, 0, 0.6), yaw 1.57,
 #: raised 7.8 mm so that the scissors rest on the table (the reference starts them half inside it).
 REFERENCE_PIVOT = (-0.069825, -0.00342, TABLE_TOP + objects.REFERENCE_SCISSORS_LOWEST + 0.0002)
+#: ``scissors_geometry`` -> (the builder, where its pivot sits)
+GEOMETRIES = {"dexteach": (objects.scissors, PIVOT), "reference": (objects.scissors_reference, REFERENCE_PIVOT)}
 
 
 @dataclass
@@ -44,7 +46,7 @@ class ScissorsConfig(TaskConfig):
     def physics_values(self) -> dict[str, Any]:
         """The scissors' physics fields (the dexteach mass: density 500 on the chosen geometry)."""
         ref = self.physics == "reference"
-        builder = objects.scissors_reference if self.scissors_geometry == "reference" else objects.scissors
+        builder = GEOMETRIES[self.scissors_geometry][0] if self.scissors_geometry in GEOMETRIES else objects.scissors
         return {**super().physics_values(), "scissors_mass": 0.208 if ref else objects.nominal_mass(builder),
                 "scissors_hinge_damping": 0.0 if ref else 0.02}
 
@@ -65,11 +67,8 @@ class OpenScissors(BimanualTask):
     def build_scene(self, spec: mujoco.MjSpec) -> None:
         """Narrow table and the scissors."""
         objects.table(spec, (0.5, 1.0), TABLE_TOP)
-        if self.cfg.scissors_geometry == "reference":
-            objects.scissors_reference(spec, REFERENCE_PIVOT, mass=self.cfg.scissors_mass,
-                                       hinge_damping=self.cfg.scissors_hinge_damping)
-        else:
-            objects.scissors(spec, PIVOT, mass=self.cfg.scissors_mass, hinge_damping=self.cfg.scissors_hinge_damping)
+        builder, pivot = GEOMETRIES[self.cfg.scissors_geometry]
+        builder(spec, pivot, mass=self.cfg.scissors_mass, hinge_damping=self.cfg.scissors_hinge_damping)
 
     def placements(self) -> dict[str, rig.HandPlacement]:
         """Palms down over the handle rings."""
