@@ -1,37 +1,21 @@
-"""Batched quaternion helpers in torch (w, x, y, z convention, as MuJoCo).
+"""Batched rotation helpers in torch (quaternions w, x, y, z, as MuJoCo).
 
-The env calls these every step on (num_envs, 2, 4) tensors, where each torch op costs a few microseconds
-whatever its size. So the products are written as few ops over stacked operands: a Hamilton product is one
-multiply against a (4, 4) matrix of signed entries of the right factor and three adds (`right_matrix`,
-`mul_right`), the Euler angles one gather, three multiplies and one add for their five sums of products. Each
-element still gets the same IEEE operations in the same order as the plain formulas (a sign flip is exact and
-``a - b`` is ``a + (-b)``), and the transcendental functions get contiguous inputs of the same shapes, so the
-results are the plain formulas' bit for bit.
+The env calls these every step on (num_envs, 2, ...) tensors, where each torch op costs a few microseconds
+whatever its size (more right after a physics step: BENCHMARKS.md), so they are written as few ops over stacked
+operands: a Hamilton product is one multiply against a (4, 4) matrix of signed entries of the right factor and
+three adds (`right_matrix`, `mul_right`); the Euler angles of a rotation since a start orientation are one matrix
+product of the frame's axes (MuJoCo sensors) with constant weights and three transcendental calls
+(`euler_weights`, `euler_from_axes`).
 """
 
 from __future__ import annotations
 
-import functools
-
+import numpy as np
 import torch
 
 # Hamilton product a * b: component k is sum over t of SIGN[k][t] * a[t] * b[FACTOR[k][t]], in term order t
 _FACTOR = ((0, 1, 2, 3), (1, 0, 3, 2), (2, 3, 0, 1), (3, 2, 1, 0))
 _SIGN = ((1, -1, -1, -1), (1, 1, 1, -1), (1, -1, 1, 1), (1, 1, -1, 1))
-
-# The five sums of products in the Euler angles, as (first product) + SIGN * (second product), component ids
-# w=0, x=1, y=2, z=3: roll numerator w x + y z, yaw numerator w z + x y, roll denominator x x + y y, yaw
-# denominator y y + z z, pitch w y - z x
-_EULER_LEFT = ((0, 0, 1, 2, 0), (2, 1, 2, 3, 3))  # left factors of the first and the second product
-_EULER_RIGHT = ((1, 3, 1, 2, 2), (3, 2, 2, 3, 1))
-_EULER_SIGN = (1.0, 1.0, 1.0, 1.0, -1.0)
-
-
-@functools.cache
-def _euler_constants(device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
-    factors = torch.tensor([_EULER_LEFT, _EULER_RIGHT], device=device).flatten()  # (2 factors x 2 products x 5)
-    return factors, torch.tensor(_EULER_SIGN, dtype=dtype, device=device)
-
 
 def quat_conj(q: torch.Tensor) -> torch.Tensor:
     """Conjugate of (..., 4) quaternions."""
@@ -73,35 +57,39 @@ def quat_angle_to(q: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     return quat_angle(quat_mul(q, quat_conj(goal)))
 
 
-def _euler(q: torch.Tensor) -> torch.Tensor:
-    factors, sign = _euler_constants(q.device, q.dtype)
-    batch = q.shape[:-1]
-    f = q.movedim(-1, 0).index_select(0, factors).view(2, 2, 5, *batch)  # component-major: each sum contiguous
-    prod = f[0] * f[1]  # (2 products, 5 sums, ...)
-    s = prod[0] + prod[1] * sign.view(5, *(1,) * len(batch))
-    s *= 2.0
-    den = 1.0 - s[2:4]
-    roll = torch.atan2(s[0], den[0])
-    pitch = torch.asin(torch.clamp(s[4], -1.0, 1.0))
-    yaw = torch.atan2(s[1], den[1])
-    return torch.stack([roll, pitch, yaw], dim=-1)
+#: The five rotation-matrix entries the XYZ Euler angles need, as (row, column, sign): the roll numerator
+#: R[2, 1], the yaw numerator R[1, 0], their denominators R[2, 2], R[0, 0], and the pitch sine -R[2, 0]
+_EULER_ENTRIES = ((2, 1, 1.0), (1, 0, 1.0), (2, 2, 1.0), (0, 0, 1.0), (2, 0, -1.0))
 
 
-def euler_xyz(q: torch.Tensor) -> torch.Tensor:
-    """Roll, pitch, yaw (extrinsic x-y-z, each wrapped into [0, 2 pi) like Isaac Gym's ``get_euler_xyz``)."""
-    return torch.remainder(_euler(q), 2 * torch.pi)
+def euler_weights(starts: np.ndarray) -> np.ndarray:
+    """The (9 m, 5 m) map from m frames' axes to `_EULER_ENTRIES` of their rotations since ``starts`` (m, 3, 3).
 
-
-def euler_xyz_signed(q: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-    """Roll, pitch, yaw as `euler_xyz` but in (-pi, pi] (roll, yaw) and [-pi/2, pi/2] (pitch): continuous at 0."""
-    e = _euler(q)
-    return torch.where(e <= -torch.pi, e + 2 * torch.pi, e, out=out)
-
-
-def relative_euler(q: torch.Tensor, start: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-    """The rotation from a start orientation to ``q`` (world frame: ``q * conj(start)``) as `euler_xyz_signed` angles.
-
-    ``start`` is ``right_matrix`` of the start quaternion's conjugate (constant per env: built once). Zero at the
-    start orientation and continuous around it whatever the start is (no gimbal lock there).
+    A frame's axes are its x, y and z axes in world coordinates (MuJoCo's ``framexaxis``, ``frameyaxis``,
+    ``framezaxis`` sensors, nine numbers: entry ``3 k + i`` is R[i, k]); its rotation since the start is
+    R_rel = R start^T, so each entry R_rel[i, j] = sum_k R[i, k] start[j, k] is linear in the axes. The map is
+    block-diagonal, one (9, 5) block per frame, so that one matrix product serves all frames. Identity starts
+    give the absolute angles.
     """
-    return euler_xyz_signed(mul_right(q, start), out=out)
+    starts = np.asarray(starts, dtype=np.float64)
+    m, n = len(starts), len(_EULER_ENTRIES)
+    w = np.zeros((9 * m, n * m))
+    for f, start in enumerate(starts):
+        for o, (i, j, sign) in enumerate(_EULER_ENTRIES):
+            for k in range(3):
+                w[9 * f + 3 * k + i, n * f + o] = sign * start[j, k]
+    return w
+
+
+def euler_from_axes(axes: torch.Tensor, weights: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """Extrinsic XYZ Euler angles (roll, pitch, yaw) of m frames' rotations since their starts, into ``out``.
+
+    ``axes`` (N, 9 m): the frames' axes (see `euler_weights`); ``weights``: `euler_weights` of the starts;
+    ``out`` (N, m, 3). Roll and yaw come from ``atan2`` in [-pi, pi], pitch from ``asin`` in [-pi/2, pi/2]: the
+    quaternion formulas 2 (w x + y z) / (1 - 2 (x^2 + y^2)) etc. read off the rotation matrix, in one product
+    and three transcendental calls.
+    """
+    e = (axes @ weights).view(out.shape[0], -1, len(_EULER_ENTRIES))  # (N, m, 5)
+    torch.atan2(e[..., 0:2], e[..., 2:4], out=out[..., 0::2])
+    torch.asin(e[..., 4].clamp_(-1.0, 1.0), out=out[..., 1])
+    return out

@@ -203,8 +203,10 @@ def _add_hand_sensors(spec: mujoco.MjSpec, hand: str) -> None:
         spec.add_sensor(name=f"{ft}_torque", type=S.mjSENS_TORQUE, objtype=site, objname=ft)
     center = C.name(hand, "hand_center")
     spec.add_sensor(name=f"{center}_pos", type=S.mjSENS_FRAMEPOS, objtype=site, objname=center)
-    spec.add_sensor(name=f"{C.name(hand, 'forearm')}_quat", type=S.mjSENS_FRAMEQUAT,
-                    objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=C.name(hand, "forearm"))
+    forearm = C.name(hand, "forearm")
+    for kind, typ in (("quat", S.mjSENS_FRAMEQUAT), ("xaxis", S.mjSENS_FRAMEXAXIS), ("yaxis", S.mjSENS_FRAMEYAXIS),
+                      ("zaxis", S.mjSENS_FRAMEZAXIS)):  # the axes: the hand_euler input
+        spec.add_sensor(name=f"{forearm}_{kind}", type=typ, objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=forearm)
 
 
 def add_body_sensors(spec: mujoco.MjSpec, body: str, *, velocities: bool = True) -> None:

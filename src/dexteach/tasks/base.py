@@ -27,7 +27,7 @@ from dexteach.sim import actions as A
 from dexteach.sim import constants as C
 from dexteach.sim import objects, rig
 from dexteach.sim.backend import Backend, CBackend
-from dexteach.sim.math import euler_xyz, mul_right, quat_conj, relative_euler, right_matrix
+from dexteach.sim.math import euler_from_axes, euler_weights, mul_right, quat_conj, right_matrix
 from dexteach.sim.memory import check_num_envs
 from dexteach.sim.pools import DEFAULT_POOL, PoolSize
 from dexteach.tasks import rewards as R
@@ -56,9 +56,9 @@ class Quantities:
 
 
 #: Columns of the quantities' one gather from the sensors (`BimanualTask._read`): 2 x 5 fingertips, 2 handles,
-#: object position and orientation, the two forearm orientations (the hand_euler input).
-_TIPS, _HANDLES, _OBJ_POS, _OBJ_QUAT, _FOREARM_QUATS = slice(0, 30), slice(30, 36), slice(36, 39), slice(39, 43), \
-    slice(43, 51)
+#: object position and orientation, the two forearm orientations and their axes (the hand_euler input).
+_TIPS, _HANDLES, _OBJ_POS, _OBJ_QUAT, _FOREARM_QUATS, _FOREARM_AXES = slice(0, 30), slice(30, 36), slice(36, 39), \
+    slice(39, 43), slice(43, 51), slice(51, 69)
 
 
 class BimanualTask(ABC):
@@ -244,16 +244,19 @@ class BimanualTask(ABC):
         handles = [self._sensor(f"{s}_pos") for s in self.handle_sites]
         ob = self.object_body
         forearm_quats = [self._sensor(f"{C.name(h, 'forearm')}_quat") for h in C.HANDS]
+        forearm_axes = [self._sensor(f"{C.name(h, 'forearm')}_{k}") for h in C.HANDS for k in ("xaxis", "yaxis",
+                                                                                                "zaxis")]
         self._qty_index = t(np.concatenate([*tips, *handles, self._sensor(f"{ob}_pos"), self._sensor(f"{ob}_quat"),
-                                            *forearm_quats]) - self._sd_base, torch.long)
-        assert self._qty_index.numel() == _FOREARM_QUATS.stop  # the split in `_read`
+                                            *forearm_quats, *forearm_axes]) - self._sd_base, torch.long)
+        assert self._qty_index.numel() == _FOREARM_AXES.stop  # the split in `_read`
         d = mujoco.MjData(m)
         d.qpos[:] = self._qpos_home
         mujoco.mj_kinematics(m, d)
         obj = m.body(self.object_body).id
         self._home_obj_pose = np.concatenate([d.xpos[obj], d.xquat[obj]])
-        start = np.stack([d.xquat[m.body(C.name(h, "forearm")).id] for h in C.HANDS])  # (2, 4)
-        self._forearm_start = right_matrix(quat_conj(t(start)))  # the hand_euler frame of the default layout
+        # hand_euler: the rotation since the start orientation (default layout) or the absolute one (reference)
+        start = np.stack([d.xmat[m.body(C.name(h, "forearm")).id].reshape(3, 3) for h in C.HANDS])  # (2, 3, 3)
+        self._euler_weights = t(euler_weights(start if self.cfg.euler_frame == "start" else np.stack([np.eye(3)] * 2)))
         self._qpos_home_t = t(self._qpos_home)
         self._build_obs_plan(jq, jd, lo, hi)
 
@@ -567,10 +570,11 @@ class BimanualTask(ABC):
         q = Quantities(tips, handles, dist, cols[:, _OBJ_POS], cols[:, _OBJ_QUAT], forearms, {})
         computed = torch.empty(n, self._n_computed, dtype=sensors.dtype, device=sensors.device)
         hands = computed[:, : 2 * (3 + C.HAND_ACTION_DIMS)].view(n, 2, -1)  # per hand: hand_euler, last_actions
-        if self.cfg.euler_frame == "start":  # continuous around the start pose (the default layout)
-            relative_euler(forearms, self._forearm_start, out=hands[:, :, :3])
+        euler = euler_from_axes(cols[:, _FOREARM_AXES], self._euler_weights, out=hands[:, :, :3])
+        if self.cfg.euler_frame == "start":  # in (-pi, pi]: 0 at the start pose and continuous around it
+            torch.where(euler <= -torch.pi, euler + 2 * torch.pi, euler, out=euler)
         else:  # the reference's absolute angles in [0, 2 pi), seams and gimbal lock included
-            hands[:, :, :3] = euler_xyz(forearms)
+            torch.remainder(euler, 2 * torch.pi, out=euler)
         hands[:, :, 3:] = last.view(n, 2, -1)
         if self._goal is not None:
             goal = computed[:, hands.shape[1] * hands.shape[2] :]
