@@ -254,6 +254,10 @@ class SynthCmd:
     """Ignore success: every teacher runs its plan to the end (the behaviour before --hold-steps)."""
     max_steps: int | None = None
     """Steps per demo at most (default the task's episode length; a teacher fits its plan into them)."""
+    pacing: Literal["timed", "feedback"] = "timed"
+    """How the scripted teachers pace their plans: ``timed`` (each phase's command moves along a minimum-jerk
+    profile over its duration) or ``feedback`` (the command follows from the current state and a phase ends when
+    its goal is met: the recorded action is a function of the observed state and the phase)."""
     execution_noise: float = 0.0
     """DART (Laskey et al. 2017): the sim executes clip(a + N(0, SIGMA^2), -1, 1), the file stores the teacher's
     (or with --expert the policy's) clean action a, so the demos show the corrections from the states the noise
@@ -302,6 +306,8 @@ class SynthCmd:
             rec = Recorder(task, rt, max_steps=self.max_steps, execution_noise=sigma)
             extra = {"teachers": "scripted", "pd": rec.pd_config.to_dict(), "hold_steps": hold,
                      "subtask": self.subtask, "from_state": self.from_state}
+            if self.pacing != "timed":  # absent when timed: files without the option stay as they were
+                extra["pacing"] = self.pacing
         if sigma > 0:  # absent when off: files without the option stay as they were
             extra["execution_noise"] = sigma
         writer = _demo_writer(self.out, task, rt, overrides, extra, self.append, same={"execution_noise": sigma})
@@ -316,7 +322,8 @@ class SynthCmd:
                                                execution_noise=sigma)
                 else:
                     start = starts.states[i % len(starts.states)] if starts else None
-                    ep = synth_episode(rec, make_teacher(self.task, i, seed), seed=seed, hold_steps=hold,
+                    teacher = make_teacher(self.task, i, seed, pacing=self.pacing)
+                    ep = synth_episode(rec, teacher, seed=seed, hold_steps=hold,
                                        start_state=start, subtask=subtask)
                     if start is not None:
                         ep.extra["start_state"] = start.label
@@ -365,9 +372,11 @@ class InfoCmd:
                          "return": float(ep.rewards.sum()), "succeeded": ep.succeeded, "subtasks": sub,
                          "tracking_lost_steps": lost})
         execution_noise = float(ds.config.get("execution_noise", 0.0))  # absent: recorded without (or before it)
+        # the scripted teachers' pacing (absent: timed, the only one before it); None for other sources
+        pacing = ds.config.get("pacing", "timed") if ds.config.get("teachers") == "scripted" else None
         meta = {"task": ds.task, "episodes": ds.num_episodes, "retargeter": ds.retargeter,
-                "filter": ds.filter_params, "execution_noise": execution_noise, "git_commit": ds.git_commit,
-                "task_config": ds.task_config}
+                "filter": ds.filter_params, "execution_noise": execution_noise, "pacing": pacing,
+                "git_commit": ds.git_commit, "task_config": ds.task_config}
         if self.json:
             print(json.dumps({**meta, "per_episode": rows}, indent=2))
             return 0
@@ -376,6 +385,7 @@ class InfoCmd:
               f"filter {ds.filter_params or 'none'}, execution noise {execution_noise:g}"
               + (" (stored actions are the clean ones; obs, success and returns those of the noisy execution)"
                  if execution_noise else "")
+              + (f", {pacing} teachers" if pacing else "")
               + f", reward {tc.get('reward', '?')}, obs layout {tc.get('obs_layout', '?')}")
         for r in rows:
             subs = "  ".join(f"{n}: {v['steps']} steps / {v['return']:.1f}" for n, v in r["subtasks"].items())

@@ -14,6 +14,7 @@ forces) describe the last substep, as after ``mj_step``.
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import Protocol, runtime_checkable
 
 import mujoco
@@ -92,6 +93,25 @@ class Backend(Protocol):
         ...
 
 
+def _row_layout(state: np.ndarray, fields: dict[str, np.ndarray]) -> dict[str, tuple[int, int]] | None:
+    """Each field's column range in the batch's (N, nstate) state rows, or None if they do not tile the row.
+
+    Read from where the bound views start in memory (a state field is a view of the rows), so nothing depends on
+    the batch's internals; a layout that does not tile exactly falls back to per-field writes.
+    """
+    base, item = state.__array_interface__["data"][0], state.itemsize
+    spans = {}
+    for f, a in fields.items():
+        per_env = int(np.prod(a.shape[1:], dtype=np.int64))
+        if per_env == 0:  # e.g. act without actuator states: nothing to write
+            continue
+        lo = (a.__array_interface__["data"][0] - base) // item
+        spans[f] = (int(lo), int(lo) + per_env)
+    cols = sorted(spans.values())
+    tiled = cols[0][0] == 0 and cols[-1][1] == state.shape[1] and all(a[1] == b[0] for a, b in pairwise(cols))
+    return spans if tiled and state.flags.writeable and state.dtype == np.float64 else None
+
+
 def default_threads() -> int:
     """Threads for the physics pool: the CPUs this process may use."""
     return available_cores()
@@ -116,6 +136,8 @@ class CBackend:
         self._np = {f: self._batch.bind(f) for f in STATE_FIELDS + OUTPUT_FIELDS}
         self._views = {f: torch.from_numpy(a) for f, a in self._np.items() if a.flags.writeable}
         self._batch.reset()
+        self._layout = _row_layout(self._batch.state, {f: self._np[f] for f in STATE_FIELDS})
+        self._row_of: tuple[dict[str, np.ndarray], np.ndarray] | None = None  # (rows, as one state row)
 
     def field(self, name: str) -> torch.Tensor:
         """Zero-copy view; output fields are refreshed in place after every engine call."""
@@ -144,10 +166,23 @@ class CBackend:
             self._batch.reset(idx, keyframe=key)
 
     def write_rows(self, ids: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
-        """Plain array writes into the batch's state rows: no engine call."""
+        """Plain array writes into the batch's state rows: no engine call.
+
+        When the state fields tile the batch's state row (they do for every model here), ``rows`` is packed into
+        one such row once (cached while the same dict comes back: the start state at every auto-reset) and
+        written with one indexed assignment instead of one per field.
+        """
         idx = ids.cpu().numpy()
-        for f in STATE_FIELDS:
-            self._np[f][idx] = rows[f]
+        if self._layout is None:
+            for f in STATE_FIELDS:
+                self._np[f][idx] = rows[f]
+            return
+        if self._row_of is None or self._row_of[0] is not rows:
+            row = np.empty(self._batch.state.shape[1])
+            for f, (lo, hi) in self._layout.items():
+                row[lo:hi] = np.asarray(rows[f], dtype=np.float64).reshape(-1)
+            self._row_of = (rows, row)
+        self._batch.state[idx] = self._row_of[1]
 
     def write_rows_masked(self, mask: torch.Tensor, rows: dict[str, np.ndarray]) -> None:
         """`write_rows` for the envs where the (N,) bool ``mask`` is set."""

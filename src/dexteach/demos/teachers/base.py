@@ -24,8 +24,14 @@ from dexteach.demos.joints import JOINT_INDEX, SIM_JOINTS
 from dexteach.demos.quat import quat_mul, rotvec_to_quat
 from dexteach.demos.record import RATE_HZ, TRACKING_TO_SIM, SceneView
 from dexteach.demos.skeleton import NEUTRAL_PALM_QUAT, build_skeleton
+from dexteach.errors import check_choice
 
 N_J = len(SIM_JOINTS)
+#: How a teacher paces its plan: ``timed`` (a minimum-jerk command along each phase's duration) or ``feedback``
+#: (the command follows from the current state; phases end when their goal is met)
+PACINGS = ("timed", "feedback")
+FEEDBACK_LEAD = 0.08  # m: how far the command leads the hand towards the goal (the timed command leads by up to 0.1)
+FEEDBACK_TOL = 0.02  # m: a goal phase's points are there (pressing goals below a surface end by time)
 
 
 def fingers(ff=0.0, mf=None, rf=None, lf=None, curl=None, thumb=0.0, spread=0.0) -> np.ndarray:
@@ -99,7 +105,9 @@ class Teacher:
     #: demonstrate "manipulation" from a reached state skips the phases before the first of them
     manipulation_phases: tuple[str, ...] = ()
 
-    def __init__(self, k: int = 0, seed: int = 0, noise_mm: float | None = None):
+    def __init__(self, k: int = 0, seed: int = 0, noise_mm: float | None = None, pacing: str = "timed"):
+        check_choice("pacing", pacing, PACINGS)
+        self.pacing = pacing
         self.k = int(k)
         self.rng = np.random.default_rng([self.k, int(seed)])
         self.strategy = self.k % self.num_strategies
@@ -166,20 +174,32 @@ class Teacher:
     def __call__(self, view: SceneView, step: int) -> HandFrame | None:
         t = step / RATE_HZ
         if self._plan is None:
-            self._start = np.stack([view.hand_pos(s) for s in SIDES])
-            self._cmd = self._start.copy()
-            self._fingers = np.stack([OPEN, OPEN])
-            self._yaw = np.zeros(2)
-            self._plan = self.phases(view)
-            if self.start_subtask >= 1:
-                self._plan = self.skip_reach(self._plan, view)
-            total = sum(p.duration for p in self._plan)
-            if self.budget_s and total > self.budget_s:
-                for p in self._plan:
-                    p.duration *= self.budget_s / total
-            self._ends = np.cumsum([p.duration for p in self._plan])
-            self._idx, self._from = -1, None
-            self._lost_offset = np.zeros((2, 3))
+            self._begin(view)
+        if self.pacing == "feedback":
+            return self._feedback(view, t)
+        return self._timed(view, t)
+
+    def _begin(self, view: SceneView) -> None:
+        """The plan, at the first step (the scene as it is then)."""
+        self._start = np.stack([view.hand_pos(s) for s in SIDES])
+        self._cmd = self._start.copy()
+        self._fingers = np.stack([OPEN, OPEN])
+        self._yaw = np.zeros(2)
+        self._plan = self.phases(view)
+        if self.start_subtask >= 1:
+            self._plan = self.skip_reach(self._plan, view)
+        total = sum(p.duration for p in self._plan)
+        if self.budget_s and total > self.budget_s:
+            for p in self._plan:
+                p.duration *= self.budget_s / total
+        self._ends = np.cumsum([p.duration for p in self._plan])
+        self._idx, self._from = -1, None
+        self._lost_offset = np.zeros((2, 3))
+        self._phase_t0 = 0.0
+        self._hold = None
+
+    def _timed(self, view: SceneView, t: float) -> HandFrame:
+        """The commanded pose moves from the last command to the phase's goal along a minimum-jerk profile."""
         idx = int(np.searchsorted(self._ends, t, side="right"))
         if idx >= len(self._plan):
             self.finished = True
@@ -205,6 +225,57 @@ class Teacher:
             self._lost_offset *= 0.9
             cmd += self._lost_offset
         return self.frame(cmd, self._fingers, self._yaw, t, phase.lost)
+
+    def _feedback(self, view: SceneView, t: float) -> HandFrame:
+        """State feedback: the command leads the hand's current position towards the goal.
+
+        It leads by at most `FEEDBACK_LEAD`, the fingers and yaw are the goal's, and a goal phase ends when its
+        points are within `FEEDBACK_TOL` of their goals (or after twice its duration), so the action is a
+        function of what the observation shows and of the phase, which the state shows too.
+        """
+        pos = np.stack([view.hand_pos(s) for s in SIDES])
+        while True:
+            phase = self._plan[self._idx] if self._idx >= 0 else None
+            if phase is None:
+                done = True
+            elif phase.goal is None:
+                done = t - self._phase_t0 >= phase.duration
+            else:
+                err = self._target(view, phase) - pos
+                age = t - self._phase_t0
+                done = (np.linalg.norm(err, axis=1).max() < FEEDBACK_TOL and age >= 0.5 * phase.duration) \
+                    or age >= 1.5 * phase.duration
+            if not done:
+                break
+            if self._idx + 1 >= len(self._plan):
+                self.finished = True
+                break
+            self._idx, self._phase_t0 = self._idx + 1, t
+            if any(self._plan[self._idx].lost):
+                self._lost_offset = np.where(np.array(self._plan[self._idx].lost)[:, None],
+                                             self.rng.normal(0, 0.01, (2, 3)), 0.0)
+        phase = self._plan[self._idx]
+        if phase.goal is not None:
+            g = phase.goal(view)
+            self._hold = self._target(view, phase)
+            self._fingers, self._yaw = np.array(g.fingers, float), np.array(g.yaw, float)
+        target = self._hold if self._hold is not None else pos
+        err = target - pos
+        n = np.linalg.norm(err, axis=1, keepdims=True)
+        cmd = pos + err * np.minimum(1.0, FEEDBACK_LEAD / np.maximum(n, 1e-9))
+        if t == 0.0:  # the first frame anchors the tracker's calibration to where the hands are
+            cmd = self._start.copy()
+        if phase.shake:
+            cmd += phase.shake * np.sin(2 * np.pi * np.array([2.3, 3.1, 1.7]) * t)
+        if not any(phase.lost) and self._lost_offset.any():
+            self._lost_offset *= 0.9
+            cmd += self._lost_offset
+        return self.frame(cmd, self._fingers, self._yaw, t, phase.lost)
+
+    def _target(self, view: SceneView, phase: Phase) -> np.ndarray:
+        """(2, 3) where the hand centres go so that the phase's points reach its goal."""
+        g = phase.goal(view)
+        return np.stack([g.pos[h] - poi_offset(view, side, g.poi[h]) for h, side in enumerate(SIDES)])
 
     def frame(self, cmd: np.ndarray, angles: np.ndarray, yaw: np.ndarray, t: float,
               lost: tuple[bool, bool] = (False, False)) -> HandFrame:
