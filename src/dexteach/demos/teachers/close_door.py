@@ -54,6 +54,8 @@ class CloseDoorTeacher(Teacher):
             ph += [Phase("one hand pushes first", self.dur(1.0),
                          lambda v: goal(0.02 - 0.05 * (1 - lead[0]), 0.02 - 0.05 * (1 - lead[1])))]
         ph += self.glitch()
-        ph += [Phase("push closed", self.dur(2.2), lambda v: goal(-0.05, -0.05))]
+        # the aim 12 cm past the bars: a firm push (at 5 cm the leaves close too slowly against the reference
+        # physics' hinge spring and damped bases: 0/6 demos succeed there, 6/6 at 12 cm; 6/6 here either way)
+        ph += [Phase("push closed", self.dur(2.2), lambda v: goal(-0.12, -0.12))]
         ph += [Phase("hold", self.dur(0.4), None)]
         return ph
