@@ -281,6 +281,7 @@ class Trainer:
             if self.cfg.curriculum.on_missing_demos == "wait":
                 where = self.run_dir if self.run_dir is not None else "RUN_DIR"
                 hint = f"run `dexteach teach-cmd {where} add-demos PATH` or `... continue`"
+                self._mark_live("waiting for demos")  # the state file says so before the log does
                 self.log_event("missing_demos", f"{self._no_demos(what)}: waiting; {hint}")
                 states.show_teacher(self, subtask)  # a few current states + the command to record from them
                 self._flush_events()
