@@ -207,75 +207,74 @@ class Teacher:
         phase = self._plan[idx]
         if idx != self._idx:  # phase change: interpolate from what is commanded now
             self._idx, self._from = idx, (self._cmd.copy(), self._fingers.copy(), self._yaw.copy())
-            if any(phase.lost):  # the hand comes back into view a little off where it left
-                self._lost_offset = np.where(np.array(phase.lost)[:, None], self.rng.normal(0, 0.01, (2, 3)), 0.0)
+            self._enter(phase)
         start = self._ends[idx] - phase.duration
         s = min_jerk((t - start) / max(0.7 * phase.duration, 1e-6))
         if phase.goal is not None:
             g = phase.goal(view)
-            target = np.stack([g.pos[h] - poi_offset(view, side, g.poi[h]) for h, side in enumerate(SIDES)])
             f0, y0 = self._from[1], self._from[2]
-            self._cmd = self._from[0] + s * (target - self._from[0])
+            self._cmd = self._from[0] + s * (self._centres(view, g) - self._from[0])
             self._fingers = f0 + s * (g.fingers - f0)
             self._yaw = y0 + s * (g.yaw - y0)
-        cmd = self._cmd.copy()
-        if phase.shake:
-            cmd += phase.shake * np.sin(2 * np.pi * np.array([2.3, 3.1, 1.7]) * t)
-        if not any(phase.lost) and self._lost_offset.any():  # correct the re-entry error gradually
-            self._lost_offset *= 0.9
-            cmd += self._lost_offset
-        return self.frame(cmd, self._fingers, self._yaw, t, phase.lost)
+        return self._emit(self._cmd.copy(), phase, t)
 
     def _feedback(self, view: SceneView, t: float) -> HandFrame:
         """State feedback: the command leads the hand's current position towards the goal.
 
         It leads by at most `FEEDBACK_LEAD`, the fingers and yaw are the goal's, and a goal phase ends when its
-        points are within `FEEDBACK_TOL` of their goals (or after twice its duration), so the action is a
-        function of what the observation shows and of the phase, which the state shows too.
+        points are within `FEEDBACK_TOL` of their goals (after at least half its duration) or after 1.5 times its
+        duration, so the action is a function of what the observation shows and of the phase, which the state
+        shows too.
         """
         pos = np.stack([view.hand_pos(s) for s in SIDES])
+        goal = None  # the current phase's goal this step (evaluated once)
         while True:
             phase = self._plan[self._idx] if self._idx >= 0 else None
+            goal = phase.goal(view) if phase is not None and phase.goal is not None else None
+            age = t - self._phase_t0
             if phase is None:
                 done = True
-            elif phase.goal is None:
-                done = t - self._phase_t0 >= phase.duration
+            elif goal is None:
+                done = age >= phase.duration
             else:
-                err = self._target(view, phase) - pos
-                age = t - self._phase_t0
-                done = (np.linalg.norm(err, axis=1).max() < FEEDBACK_TOL and age >= 0.5 * phase.duration) \
-                    or age >= 1.5 * phase.duration
+                near = np.linalg.norm(self._centres(view, goal) - pos, axis=1).max() < FEEDBACK_TOL
+                done = (near and age >= 0.5 * phase.duration) or age >= 1.5 * phase.duration
             if not done:
                 break
             if self._idx + 1 >= len(self._plan):
                 self.finished = True
                 break
             self._idx, self._phase_t0 = self._idx + 1, t
-            if any(self._plan[self._idx].lost):
-                self._lost_offset = np.where(np.array(self._plan[self._idx].lost)[:, None],
-                                             self.rng.normal(0, 0.01, (2, 3)), 0.0)
+            self._enter(self._plan[self._idx])
         phase = self._plan[self._idx]
-        if phase.goal is not None:
-            g = phase.goal(view)
-            self._hold = self._target(view, phase)
-            self._fingers, self._yaw = np.array(g.fingers, float), np.array(g.yaw, float)
-        target = self._hold if self._hold is not None else pos
-        err = target - pos
+        if goal is not None:
+            self._hold = self._centres(view, goal)
+            self._fingers, self._yaw = np.array(goal.fingers, float), np.array(goal.yaw, float)
+        err = (self._hold if self._hold is not None else pos) - pos
         n = np.linalg.norm(err, axis=1, keepdims=True)
         cmd = pos + err * np.minimum(1.0, FEEDBACK_LEAD / np.maximum(n, 1e-9))
         if t == 0.0:  # the first frame anchors the tracker's calibration to where the hands are
             cmd = self._start.copy()
+        return self._emit(cmd, phase, t)
+
+    def _enter(self, phase: Phase) -> None:
+        """A new phase begins: a hand that comes back into view does so a little off where it left."""
+        if any(phase.lost):
+            self._lost_offset = np.where(np.array(phase.lost)[:, None], self.rng.normal(0, 0.01, (2, 3)), 0.0)
+
+    @staticmethod
+    def _centres(view: SceneView, g: Goal) -> np.ndarray:
+        """(2, 3) where the hand centres go so that the goal's points reach it."""
+        return np.stack([g.pos[h] - poi_offset(view, side, g.poi[h]) for h, side in enumerate(SIDES)])
+
+    def _emit(self, cmd: np.ndarray, phase: Phase, t: float) -> HandFrame:
+        """The frame for command ``cmd`` with the phase's shake and the re-entry error being corrected."""
         if phase.shake:
             cmd += phase.shake * np.sin(2 * np.pi * np.array([2.3, 3.1, 1.7]) * t)
-        if not any(phase.lost) and self._lost_offset.any():
+        if not any(phase.lost) and self._lost_offset.any():  # correct the re-entry error gradually
             self._lost_offset *= 0.9
             cmd += self._lost_offset
         return self.frame(cmd, self._fingers, self._yaw, t, phase.lost)
-
-    def _target(self, view: SceneView, phase: Phase) -> np.ndarray:
-        """(2, 3) where the hand centres go so that the phase's points reach its goal."""
-        g = phase.goal(view)
-        return np.stack([g.pos[h] - poi_offset(view, side, g.poi[h]) for h, side in enumerate(SIDES)])
 
     def frame(self, cmd: np.ndarray, angles: np.ndarray, yaw: np.ndarray, t: float,
               lost: tuple[bool, bool] = (False, False)) -> HandFrame:
