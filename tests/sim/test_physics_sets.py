@@ -47,6 +47,23 @@ def test_base_speed_at_full_action_matches_physx_under_reference_and_is_unchange
     assert v == pytest.approx(1.663 * lin, rel=0.1) and w == pytest.approx(0.78 * ang, rel=0.1), (v, w)
 
 
+@pytest.mark.parametrize("physics,share", [("dexteach", 1.0), ("reference", 1 / 6)])
+def test_a_hand_held_by_a_contact_pushes_with_the_physx_share_of_its_force(physics, share):
+    """Full -z force drives the right hand onto the table: once it stands still the z slide's constraint force
+    balances the force acting on it, 833 N by default and a sixth under PhysX's damping (PhysX 5 scales a damped
+    link's external force by 1 - c h; the model before it, 600 1/s with the full force, had the same free speed
+    but pushed with 684 N at step 60 and then let the hand slide on at 0.24 m/s)."""
+    env = dexteach.make_vec("open_scissors", 1, physics=physics, nthread=1)
+    env.reset()
+    z = env.model.jnt_dofadr[env.model.joint("rh/base_slide_z").id]
+    a = torch.zeros(1, 52)
+    a[0, 2] = -1.0
+    for _ in range(85):  # on the table and the scissors by 60 (later the fingers give and the hand slides off)
+        env.step(a)
+    assert abs(float(env.backend.field("qvel")[0, z])) < 0.02
+    assert float(env.backend.field("qfrc_constraint")[0, z]) == pytest.approx(833.33 * share, rel=0.06)
+
+
 @pytest.mark.parametrize("key", list(default_rollout.VARIANTS))
 def test_default_physics_is_bit_identical_to_before_the_sets(key):
     import mujoco
@@ -102,14 +119,18 @@ def test_reference_door_swings_back_open_when_released_and_the_default_stays():
 def test_reference_values_and_explicit_fields():
     door = dexteach.make_vec("close_door", 1, physics="reference", variant="outward", door_stiffness=0.0).cfg
     assert door.door_stiffness == 0.0 and door.door_density == 500.0 and door.door_handle_height == 0.683
-    assert door.base_linear_damping == pytest.approx(600.0) and door.friction_combine == "average"
+    assert door.base_linear_damping == 100.0 and door.base_wrench_gain == pytest.approx(1 / 6)
+    assert door.friction_combine == "average"
     m = dexteach.make_vec("swing_cup", 1, physics="reference").model
     assert m.body_subtreemass[m.body("cup").id] == pytest.approx(1.125)
     assert m.geom_friction[m.geom("cup_body").id, 0] == pytest.approx(0.75) and m.geom_priority[m.geom("cup_body").id]
     m = dexteach.make_vec("open_scissors", 1, physics="reference", timestep=1 / 240).model
     assert m.body_subtreemass[m.body("scissors").id] == pytest.approx(0.208)
     damp = m.dof_damping[m.jnt_dofadr[m.joint("rh/base_slide_x").id]] / 5.011
-    assert damp == pytest.approx(100 / (1 - 100 / 240), rel=1e-3)  # the PhysX equivalent follows the timestep
+    assert damp == pytest.approx(100, rel=1e-3)
+    scissors = dexteach.make_vec("open_scissors", 1, physics="reference", timestep=1 / 240)
+    assert scissors.cfg.base_wrench_gain == pytest.approx(1 - 100 / 240)  # PhysX's share follows the timestep
+    assert scissors.force_scale == pytest.approx(833.33 * (1 - 100 / 240), rel=1e-4)
 
 
 @pytest.mark.parametrize("kwargs,match", [

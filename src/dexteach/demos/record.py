@@ -182,8 +182,8 @@ def pd_for_task(task: BimanualTask, derivative_loop_gain: float = 0.5, rate_hz: 
     ``G * a`` (G = unit force / linear damping, and likewise for rotation). The derivative term then feeds the
     base velocity straight back with loop gain ``Kd * G / scale``; above 1 the loop oscillates bang-bang (what
     the fixed default scale of 100 does here). We pick ``scale = Kd * G / derivative_loop_gain``. The unit
-    force and torque are the task's own (`BimanualTask.force_scale`, ``torque_scale``), and so is the damping
-    (its config's ``base_linear_damping`` / ``base_angular_damping``: 100 1/s, or 600 under ``physics=reference``).
+    force and torque are the task's own (`BimanualTask.force_scale`, ``torque_scale``: a sixth under
+    ``physics=reference``), and so is the damping (its config's ``base_linear_damping`` / ``base_angular_damping``).
     """
     from dexteach.sim.rig import base_dynamics
 

@@ -4,8 +4,8 @@ Each hand is the gymnasium-robotics right-hand model attached with a prefix (``r
 is a second copy of the right-hand model, exactly as Bi-DexHands does. The hand-mount body gets three world
 slides and a ball joint at the hand's centre of mass, damped at a rate (1/s): joint damping = rate x mass for
 the slides and rate x mean rotational inertia for the ball. The rig's own rate is 100 1/s, Isaac Gym's
-``linear_damping = angular_damping = 100`` taken as MuJoCo's implicit damper; PhysX applies that 100 1/s
-differently, and `physx_damping` gives the MuJoCo rate that reproduces it (600 1/s at 1/120 s). The base is
+``linear_damping = angular_damping = 100`` taken as MuJoCo's implicit damper; PhysX 5 also scales the applied
+force down by (1 - 100 h), which `physx_wrench_gain` gives (1/6 at 1/120 s; the task applies it). The base is
 moved by a world-frame wrench on the forearm (``xfrc_applied``), the 20 finger and wrist joints by the model's
 position actuators.
 
@@ -30,14 +30,17 @@ COLLISION_BITS = {"world": 1, "right": 2, "left": 4}
 BASE_DAMPING = 100.0  # 1/s, linear and angular: Isaac Gym's value, applied as MuJoCo's implicit damper
 
 
-def physx_damping(rate: float, timestep: float) -> float:
-    """The MuJoCo implicit damping rate that damps a free body as PhysX 5 damps it at ``rate`` (1/s).
+def physx_wrench_gain(rate: float, timestep: float) -> float:
+    """The share of an applied force that moves an articulation link PhysX 5 damps at ``rate`` (1/s).
 
-    PhysX 5 multiplies the velocity by (1 - rate h) each step after adding the step's acceleration; MuJoCo's
-    implicit damper divides by (1 + c h). They agree when c = rate / (1 - rate h): 600 1/s for 100 1/s at
-    h = 1/120, so the terminal speed under a force F is (1 - rate h) F / (m rate), a sixth of the rig's own.
+    PhysX 5's articulation solver adds the damping force m c v and scales the link's external force by
+    (1 - c h) (``zDamp = m c v - zExt c h``, `physx/source/gpuarticulation/src/CUDA/forwardDynamic2.cu`; the CPU
+    solver alike), then solves contacts with the link's own mass. So under a force F the terminal speed is
+    (1 - c h) F / (m c) and a hand held still by a contact pushes on it with (1 - c h) F: a sixth of F at
+    100 1/s and h = 1/120. MuJoCo's implicit damper at the same rate with the force scaled by this gain gives
+    both; its velocity settles within a few substeps instead of PhysX's one.
     """
-    return rate / (1.0 - rate * timestep)
+    return 1.0 - rate * timestep
 
 
 @dataclass(frozen=True)

@@ -510,13 +510,19 @@ class BimanualTask(ABC):
     # ---- the action map and one env's noise state (public: the demo recorder and the benches use them) -------
     @property
     def force_scale(self) -> float:
-        """Base force in N per unit action (`dexteach.sim.actions.force_scale` of ``transition_scale``)."""
-        return A.force_scale(self.transition_scale)
+        """Base force acting on the hand in N per unit action.
+
+        `dexteach.sim.actions.force_scale` of ``transition_scale`` times the config's ``base_wrench_gain``.
+        """
+        return A.force_scale(self.transition_scale) * self.cfg.base_wrench_gain
 
     @property
     def torque_scale(self) -> float:
-        """Base torque in N m per unit action (`dexteach.sim.actions.torque_scale` of ``orientation_scale``)."""
-        return A.torque_scale(self.orientation_scale)
+        """Base torque acting on the hand in N m per unit action.
+
+        `dexteach.sim.actions.torque_scale` of ``orientation_scale`` times ``base_wrench_gain``.
+        """
+        return A.torque_scale(self.orientation_scale) * self.cfg.base_wrench_gain
 
     def apply_actions(self, a: torch.Tensor) -> None:
         """Write actions (N, 52) in [-1, 1] into the engine's controls and base wrenches, without stepping.

@@ -93,11 +93,16 @@ class TaskConfig:
     Bi-DexHands' (docs/simulator.md, "Difficulty parameters"). It fills every physics field below (and the
     task's own, e.g. ``door_density``) left at None; a field set explicitly wins."""
     base_linear_damping: float | None = None
-    """Hand-base linear damping rate of MuJoCo's implicit damper, 1/s (slide damping = rate x hand mass).
-    ``dexteach``: 100; ``reference``: Isaac's 100 1/s as PhysX 5 applies it, 100 / (1 - 100 timestep) = 600 at
-    1/120 (`dexteach.sim.rig.physx_damping`)."""
+    """Hand-base linear damping rate of MuJoCo's implicit damper, 1/s (slide damping = rate x hand mass): 100
+    in both sets (Isaac's ``linear_damping``)."""
     base_angular_damping: float | None = None
     """Hand-base angular damping rate, 1/s (ball damping = rate x mean rotational inertia); as the linear one."""
+    base_wrench_gain: float | None = None
+    """Share of the commanded base force and torque that acts on the hand. ``dexteach``: 1; ``reference``: 1 -
+    100 timestep (1/6 at 1/120), as PhysX 5 scales a damped articulation link's external force
+    (`dexteach.sim.rig.physx_wrench_gain`): with the damping above it gives PhysX's terminal speed and its push
+    force. ``base_linear_damping=600 base_angular_damping=600 base_wrench_gain=1`` is the model before
+    2026-12-23 (the same speed, six times the push)."""
     friction_combine: Literal["max", "average"] | None = None
     """Sliding friction where an object geom meets a hand or the table (both friction 1): ``max`` = MuJoCo's
     rule (``dexteach``); ``average`` = PhysX's default rule, (f + 1) / 2 (``reference``)."""
@@ -112,11 +117,11 @@ class TaskConfig:
 
     def physics_values(self) -> dict[str, Any]:
         """The ``physics`` set's value of each physics field; task configs extend it with their own fields."""
-        from dexteach.sim.rig import BASE_DAMPING, physx_damping
+        from dexteach.sim.rig import BASE_DAMPING, physx_wrench_gain
 
         ref = self.physics == "reference"
-        base = physx_damping(BASE_DAMPING, self.timestep) if ref else BASE_DAMPING
-        return {"base_linear_damping": base, "base_angular_damping": base,
+        return {"base_linear_damping": BASE_DAMPING, "base_angular_damping": BASE_DAMPING,
+                "base_wrench_gain": physx_wrench_gain(BASE_DAMPING, self.timestep) if ref else 1.0,
                 "friction_combine": "average" if ref else "max"}
 
     def validate(self) -> None:
@@ -158,7 +163,7 @@ _POSITIVE_MASS = Bound(0, 100, lo_open=True)
 #: lacks is never looked up. Damping rates, stiffness and masses stay well below where MuJoCo's step turns to
 #: inf; the door's heights keep it standing on the floor below 2 m.
 PHYSICS_BOUNDS = {
-    "base_linear_damping": Bound(0, 1e6), "base_angular_damping": Bound(0, 1e6),
+    "base_linear_damping": Bound(0, 1e6), "base_angular_damping": Bound(0, 1e6), "base_wrench_gain": Bound(0, 1e3),
     "door_density": Bound(0, 1e5, lo_open=True), "door_stiffness": Bound(0, 1e6),
     "door_spring_target": Bound(-math.pi, math.pi), "door_handle_height": Bound(0, 2, lo_open=True),
     "door_bottom": Bound(0, 1), "scissors_mass": _POSITIVE_MASS, "scissors_hinge_damping": Bound(0, 1e3),

@@ -17,6 +17,11 @@ RAKE = fingers(1.45, curl=0.3, thumb=0.8)
 CUP = fingers(1.0, thumb=0.7)
 DIP = fingers(1.3, curl=0.4, thumb=0.9)
 HALF = fingers(0.5, thumb=0.4)
+#: how far from the bucket's axis the right hand comes down before a shove (m): its rim is 5.5 cm out, and a
+#: hand lowered closer catches it with its curled fingers and tips the light bucket over (at 0.085, `demos
+#: synth --count 6`, seeds 0 and 1: 3/6 and 2/6 succeed, 1/6 and 3/6 under `physics=reference`; at 0.12:
+#: 5/6, 5/6, 3/6, 2/6)
+CLEAR = 0.12
 
 
 class GraspAndPlaceTeacher(Teacher):
@@ -67,7 +72,7 @@ class GraspAndPlaceTeacher(Teacher):
             ph += [Phase("left over cube, right beside bucket", self.dur(1.0), lambda v: Goal(
                 np.stack([bucket() + [0, 0.09, 0.1], cube() + hover_l]), ("tips", "tips"), np.stack([HALF, HALF])))]
             ph += [Phase("cup cube, lower right", self.dur(1.0), lambda v: Goal(
-                np.stack([push(bucket, cube, 0.085, 0.0), hold_cube()[0]]), ("tips", "tips"),
+                np.stack([push(bucket, cube, CLEAR, 0.0), hold_cube()[0]]), ("tips", "tips"),
                 np.stack([RAKE, CUP])))]
             ph += self.glitch(hand=0)
             ph += self.hesitate()
@@ -79,10 +84,10 @@ class GraspAndPlaceTeacher(Teacher):
                 np.stack([bucket() + [0, 0.09, 0.14], cube() + [0, -0.09, 0.16]]), ("tips", "tips"),
                 np.stack([HALF, HALF])))]
             ph += [Phase("right down beside bucket", self.dur(0.8), lambda v: Goal(
-                np.stack([push(bucket, cube, 0.085, 0.0), cube() + [0, -0.08, 0.1]]), ("tips", "tips"),
+                np.stack([push(bucket, cube, CLEAR, 0.0), cube() + [0, -0.08, 0.1]]), ("tips", "tips"),
                 np.stack([RAKE, HALF])))]
             ph += [Phase("left down behind cube", self.dur(0.9), lambda v: Goal(
-                np.stack([push(bucket, cube, 0.085, 0.0), push(cube, bucket, 0.065, 0.0)]), ("tips", "tips"),
+                np.stack([push(bucket, cube, CLEAR, 0.0), push(cube, bucket, 0.065, 0.0)]), ("tips", "tips"),
                 np.stack([RAKE, RAKE])))]
             ph += self.glitch()
             ph += [Phase("both push to the middle", self.dur(2.6), lambda v: Goal(
