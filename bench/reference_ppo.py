@@ -4,9 +4,9 @@
     dexteach experiment run experiments/reference-ppo-door-outward.toml --out docs/results/reference-ppo/door-outward
     python bench/reference_ppo.py docs/results/reference-ppo [--markdown]
 
-Reads every run dir below the folder (metrics.jsonl, env settings from config.json) and prints, per task and
-variant, the mean training episode return (the runner's window of the last 100 episodes, as Bi-DexHands' logger
-keeps it) at the first iteration that reaches 1 M and 2 M env steps, beside the reference's 10-seed mean and
+Reads every run dir below the folder (metrics.jsonl, env settings from config.json) and prints, per task,
+variant and hand-base model, the mean training episode return (the runner's window of the last 100 episodes, as
+Bi-DexHands' logger keeps it) at the first iteration that reaches 1 M and 2 M env steps, beside the reference's 10-seed mean and
 range at the same steps. A cell is "in" when it lies inside the reference's range (for the scissors, where only
 a mean read off a figure exists, within +-35 % of it).
 
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -40,6 +41,30 @@ def _variant(cfg: dict) -> str:
     return str(env.get("variant", "inward")) if cfg.get("task") == "close_door" else ""
 
 
+#: The first commit whose ``physics=reference`` damps the hand base at 100 1/s with a sixth of the force; runs of
+#: earlier commits had 600 1/s with the full force (the same free speed, six times the push).
+WRENCH_GAIN_COMMIT = "1cff4fd"
+
+
+def base_model(run: Path, env: dict) -> str:
+    """Which hand-base model a ``physics=reference`` run ran: ``1/6 force`` or ``600 1/s`` ('-' for others).
+
+    An explicit ``base_wrench_gain`` in the run's settings decides; otherwise the commit in its ``git.txt``,
+    before or from `WRENCH_GAIN_COMMIT` (asked of git; '?' where git cannot tell).
+    """
+    if env.get("physics") != "reference":
+        return "-"
+    if "base_wrench_gain" in env:
+        return "1/6 force" if float(env["base_wrench_gain"]) < 1 else "600 1/s"
+    try:
+        commit = (run / "git.txt").read_text().split()[0].removesuffix("-dirty")
+        newer = subprocess.run(["git", "merge-base", "--is-ancestor", WRENCH_GAIN_COMMIT, commit],
+                               capture_output=True, cwd=run, timeout=30).returncode
+    except (OSError, IndexError, subprocess.SubprocessError):
+        return "?"
+    return {0: "1/6 force", 1: "600 1/s"}.get(newer, "?")
+
+
 def runs(root: Path) -> list[dict]:
     """One entry per run dir below `root`: task, variant, seed, settings and the rows at each step count."""
     out = []
@@ -57,6 +82,7 @@ def runs(root: Path) -> list[dict]:
         out.append({"dir": str(run), "task": cfg["task"], "variant": _variant(cfg), "seed": cfg.get("seed"),
                     "num_envs": cfg.get("num_envs"), "reward": env.get("reward"), "physics": env.get("physics"),
                     "ppo_mode": cfg.get("ppo", {}).get("mode"), "last_steps": rows[-1]["env_steps"] if rows else 0,
+                    "base": base_model(run, env),
                     "extra": " ".join(f"{k}={v}" for k, v in sorted(env.items())
                                       if k not in ("reward", "physics", "variant", "backend", "nthread", "preset")),
                     "at": at})
@@ -84,8 +110,8 @@ def _ref_cell(key: tuple[str, str], steps: int) -> str:
 
 def table(entries: list[dict]) -> str:
     """The markdown table: one row per run and step count."""
-    lines = ["| task | variant | other env settings | seed | env steps | Bi-DexHands PPO (10 seeds: mean, min..max) "
-             "| dexteach return | success | verdict | run |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| task | variant | other env settings | base model | seed | env steps | Bi-DexHands PPO (10 seeds: mean, "
+             "min..max) | dexteach return | success | verdict | run |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
         key = (e["task"], e["variant"])
         for steps in STEPS:
@@ -97,7 +123,7 @@ def table(entries: list[dict]) -> str:
                 ret = row.get("mean_episode_return")
                 ours = "-" if ret is None else f"{ret:.1f}"
                 succ = "-" if row.get("success_rate") is None else f"{row['success_rate']:.2f}"
-            lines.append(f"| {e['task']} | {e['variant'] or '-'} | {e['extra'] or '-'} | {e['seed']} | "
+            lines.append(f"| {e['task']} | {e['variant'] or '-'} | {e['extra'] or '-'} | {e['base']} | {e['seed']} | "
                          f"{steps / 1e6:.0f} M | "
                          f"{_ref_cell(key, steps)} | {ours} | {succ} | {verdict(key, steps, ret)} | {e['dir']} |")
     return "\n".join(lines)
