@@ -6,9 +6,9 @@
 
 Reads every run dir below the folder (metrics.jsonl, env settings from config.json) and prints, per task,
 variant and hand-base model, the mean training episode return (the runner's window of the last 100 episodes, as
-Bi-DexHands' logger keeps it) at the first iteration that reaches 1 M and 2 M env steps, beside the reference's 10-seed mean and
-range at the same steps. A cell is "in" when it lies inside the reference's range (for the scissors, where only
-a mean read off a figure exists, within +-35 % of it).
+Bi-DexHands' logger keeps it) at the first iteration that reaches 1 M and 2 M env steps, beside the reference's
+10-seed mean and range at the same steps. A cell is "in" when it lies inside the reference's range (for the
+scissors, where only a mean read off a figure exists, within +-35 % of it).
 
 The reference numbers: the two door variants from Bi-DexHands' published per-seed curves
 (PKU-MARL/DexterousHands ``dataset/shadow_hand_door_close_{inward,outward}/ppo/test_rew_10seeds.csv``, the first
