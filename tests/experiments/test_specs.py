@@ -112,3 +112,20 @@ def test_reference_ppo_specs_run_the_reference_settings_and_their_2m_steps_conti
     if name.endswith("-2m"):
         one = load_spec(SPECS / f"{name[:-3]}.toml")
         assert spec.name == one.name and [t.identity() for t in spec.trials] == [t.identity() for t in one.trials]
+
+
+def test_physics_reference_small_is_the_figures_ppo_arm_under_the_candidate_physics():
+    """Issue 22's after-curves: the PPO arm of Figs. 5-8 (small preset, 5 seeds, 1500 iterations, the thesis
+    reward) on every task, the reference physics everywhere and the reference scissors with their start only
+    on the scissors."""
+    from dexteach.tasks import TASKS
+    from dexteach.tasks.config import build_config
+
+    spec = load_spec(SPECS / "physics-reference-small.toml")
+    assert len(spec.trials) == 20 and {t.task for t in spec.trials} == set(TASKS)
+    fig6 = load_spec(SPECS / "fig6.toml").trials[0]
+    for t in spec.trials:
+        assert (t.method, t.preset, t.iterations, t.num_envs) == ("ppo", "small", fig6.iterations, fig6.num_envs)
+        extra = {"scissors_geometry": "reference", "hand_start": "reference"} if t.task == "open_scissors" else {}
+        assert t.env == {"physics": "reference", **extra} and "reward" not in t.env
+        assert build_config(TASKS[t.task].config_type, t.env).base_wrench_gain == pytest.approx(1 / 6)
