@@ -162,3 +162,28 @@ def test_cli_env_physics_reference_reaches_the_task_and_a_bad_value_is_one_line(
     bad = subprocess.run([sys.executable, "-m", "dexteach.cli", "demos", "synth", "--task", "close_door", "--count",
                           "1", "--env", "physics=isaac", "--out", "e.hdf5"], capture_output=True, text=True)
     assert bad.returncode != 0 and "physics" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_a_demo_file_of_the_600_model_replays_with_that_model(tmp_path):
+    """A file recorded under `physics=reference` before the force share existed stores 600 1/s and no
+    ``base_wrench_gain``: it loads with the gain it was recorded with (1), so its states replay exactly."""
+    import h5py
+
+    from dexteach.demos import load_demos
+    from dexteach.demos.replay import replay_episode, task_for
+
+    path = tmp_path / "old.hdf5"
+    r = subprocess.run([sys.executable, "-m", "dexteach.cli", "demos", "synth", "--task", "close_door", "--count", "1",
+                        "--max-steps", "40", "--out", str(path), "--env", "physics=reference",
+                        "base_linear_damping=600", "base_angular_damping=600", "base_wrench_gain=1"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(path, "r+") as f:  # as a build before the field wrote it
+        meta = __import__("json").loads(f.attrs["dexteach"])
+        del meta["task_config"]["base_wrench_gain"]
+        f.attrs["dexteach"] = __import__("json").dumps(meta)
+    ds = load_demos(path)
+    assert ds.task_config["base_wrench_gain"] == 1.0 and ds.task_config["base_linear_damping"] == 600.0
+    assert task_for(ds).force_scale == pytest.approx(833.33, rel=1e-4)
+    assert replay_episode(ds, 0, "states").max_obs_err == 0.0
+    assert replay_episode(ds, 0, "actions").max_obs_err == 0.0  # open loop: the same physics, so the same path

@@ -34,6 +34,7 @@ from dexteach.demos.episode import ARRAYS, ATTRS, Episode
 from dexteach.errors import DexteachError
 from dexteach.filters import FilterConfig, filter_actions
 from dexteach.proc import pid_alive
+from dexteach.tasks.config import stored_config
 
 FORMAT = "dexteach-demos/1"
 _INFOS = ("actions_raw", "states", "success", "subtask", "timestamps", "hand_joints", "hand_valid", "palm")
@@ -381,7 +382,7 @@ def load_demos(path: str | os.PathLike, expect_task: str | None = None) -> DemoD
         raise DexteachError(f"cannot read demo file {path} (truncated or corrupt?): {exc}") from None
     return DemoDataset(episodes, meta["task"], meta.get("subtasks", ()), meta.get("config"),
                        meta.get("retargeter", ""), meta.get("git_commit", ""), meta.get("filter"),
-                       meta.get("obs_dim"), meta.get("action_dim"), meta.get("task_config"))
+                       meta.get("obs_dim"), meta.get("action_dim"), stored_config(meta.get("task_config")))
 
 
 def export_minari(dataset: DemoDataset, dataset_id: str, description: str = "", author: str = "dexteach",

@@ -26,7 +26,7 @@ from dexteach.demos.dataset import DemoDataset
 from dexteach.demos.record import StateCodec
 from dexteach.errors import DexteachError
 from dexteach.tasks import PRESETS, TASKS, BimanualTask, build_config
-from dexteach.tasks.config import TaskConfig
+from dexteach.tasks.config import TaskConfig, stored_config
 
 #: Config fields that change only what is computed from a state (or the run's randomisation), never the physics.
 SCORING_KEYS = frozenset({"reward", "obs_layout", "clip_obs", "max_episode_steps", "explode_qvel", "nthread",
@@ -53,7 +53,7 @@ def recorded_task_config(dataset: DemoDataset, path: str | Path | None = None) -
     """(the full task config the demos were recorded under, "" or a note saying it was assumed)."""
     full = getattr(dataset, "task_config", None)
     if not full and path is not None:
-        full = _file_task_config(Path(path))
+        full = stored_config(_file_task_config(Path(path)))
     if full:
         return dict(full), ""
     cls = TASKS[dataset.task]

@@ -24,6 +24,7 @@ import numpy as np
 
 from dexteach import rundir
 from dexteach.errors import DexteachError
+from dexteach.tasks.config import stored_config
 
 _DEMO_STEP = re.compile(r"^(?P<file>.+\.(hdf5|h5)):(?P<ep>-?\d+):(?P<step>-?\d+)$")
 
@@ -104,7 +105,7 @@ def _from_npz(path: Path, codec, task: str) -> StartStates:
         cfg = json.loads(str(data["task_config"])) if "task_config" in data else None
     except json.JSONDecodeError:
         cfg = None
-    return StartStates(states, str(path), cfg)
+    return StartStates(states, str(path), stored_config(cfg))
 
 
 def _matching_obs(obs: np.ndarray, codec) -> np.ndarray | None:

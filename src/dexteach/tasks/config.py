@@ -153,6 +153,22 @@ class TaskConfig:
         return "start" if self.obs_layout == "default" else "world"
 
 
+#: Fields added after demo files and start-state files began storing the full task config, with the value every
+#: build before them used: a stored config lacking one gets it (`stored_config`), so a file recorded under the
+#: 600 1/s reference base model is rebuilt with that model, not with today's share of the force on top.
+ADDED_FIELDS: dict[str, Any] = {"base_wrench_gain": 1.0}
+
+
+def stored_config(cfg: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A full task config as a file stored it, with `ADDED_FIELDS` it predates set to their earlier values.
+
+    A dict without ``timestep`` holds overrides only (older files), and is returned as it is.
+    """
+    if not cfg or "timestep" not in cfg:
+        return cfg
+    return {**ADDED_FIELDS, **cfg}
+
+
 NOISE_PAIRS = ("obs_noise", "action_noise", "obs_noise_correlated", "action_noise_correlated")
 MAX_NOISE = 10.0
 """Largest noise magnitude / mean / sigma: observations are clipped to +-clip_obs and actions lie in [-1, 1], so
