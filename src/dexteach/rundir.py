@@ -3,7 +3,8 @@
 One owner for what ``dexteach train`` leaves in a run dir, so the trainer, ``eval``, ``teach-cmd``, the plots,
 the experiment runner and the console all agree on what a run dir is, how a bad file reads and who is live:
 
-- Files: `CONFIG` (the resolved TrainConfig), `RUN` (task, demo paths), `ENV` (task and dims, for senders),
+- Files: `CONFIG` (the resolved TrainConfig), `RUN` (task, demo paths, the env's resolved task config), `ENV`
+  (task and dims, for senders),
   `TRAINER` (state and heartbeat), `METRICS` (one JSON line per iteration), `CHECKPOINT`, `GIT`, `LOCK`, and the
   folders `COMMANDS` (teacher commands), `TB`, `STATES`. `is_run_dir`: one of `MARKERS` is a file.
 - Reads: `read_json` is strict (`RunFileError`, one line naming the file, for a missing, binary, torn or

@@ -342,6 +342,8 @@ RUN_FILE_CASES = {  # case -> (file, how to spoil it, what the line says)
     "run other task": ("run.json", lambda t: t.replace('"toy"', '"open_scissors"'), "does not match"),
     "run demos a number": ("run.json", lambda t: json.dumps({**json.loads(t), "demos": 5}),
                            "demos must be a path or null"),
+    "run task_config a string": ("run.json", lambda t: json.dumps({**json.loads(t), "task_config": "physics"}),
+                                 "task_config must be a table"),
 }
 
 
@@ -388,3 +390,50 @@ def test_pack_round_trip():
     assert back["a"].dtype == np.uint32 and back["a"].tolist() == [0, 1, 2, 3]
     assert back["b"][0] == 1.5 and type(back["b"][0]) is float and back["b"][1][0].shape == (2, 3)
     assert back["c"] is None
+
+
+def test_a_run_keeps_the_task_config_it_started_with(tmp_path):
+    """run.json stores the env's resolved task config; resume, eval and the console's renders build the env
+    from it, so a run goes on in the physics it was trained in after a physics set or a default changes
+    (here: a run whose stored base_wrench_gain is 0.5, which no set gives today)."""
+    import dataclasses
+
+    import dexteach
+    from dexteach.envs.vec import make_env, run_env_kwargs
+    from dexteach.rl.run import load_run
+
+    run = tmp_path / "run"
+    args = _train_args("open_scissors", run, 2)
+    args.insert(args.index("max_episode_steps=10") + 1, "physics=reference")
+    r = _cli(*args)
+    assert r.returncode == 0, r.stderr
+    stored = json.loads((run / "run.json").read_text())["task_config"]
+    fresh = dataclasses.asdict(dexteach.make_vec("open_scissors", 1, physics="reference", max_episode_steps=10).cfg)
+    assert stored == json.loads(json.dumps(fresh)) and stored["base_wrench_gain"] == pytest.approx(1 / 6)
+    _edit_json(run / "run.json", lambda t: json.dumps({**json.loads(t), "task_config": {
+        **json.loads(t)["task_config"], "base_wrench_gain": 0.5}}))
+    cfg, info = load_run(run)
+    env = make_env("open_scissors", 1, **run_env_kwargs(cfg.env_kwargs, info.get("task_config")))
+    assert env.cfg.base_wrench_gain == 0.5 and env.force_scale == pytest.approx(833.33 / 2, rel=1e-4)
+    r = _cli("train", "--resume", str(run), "--iterations", "4", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((run / "run.json").read_text())["task_config"]["base_wrench_gain"] == 0.5  # kept
+    assert _cli("eval", str(run), "--episodes", "1").returncode == 0
+
+
+def test_the_consoles_policy_strip_renders_a_run_in_its_stored_physics(tmp_path):
+    """`render_strip` (the console's "what the policy does" strip) builds the run's env the same way: from the
+    task config run.json stores; a PNG of envs x frames comes back."""
+    from dexteach.console.snapshots import SnapshotConfig, render_strip
+    from dexteach.errors import DexteachError
+
+    run = tmp_path / "run"
+    args = _train_args("open_scissors", run, 2)
+    args.insert(args.index("max_episode_steps=10") + 1, "physics=reference")
+    assert _cli(*args).returncode == 0
+    config = json.loads((run / "config.json").read_text())
+    png, info = render_strip(run, config, SnapshotConfig(envs=2, frames=2, width=64, height=48))
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and info
+    _edit_json(run / "run.json", lambda t: json.dumps({**json.loads(t), "task_config": "x"}))
+    with pytest.raises(DexteachError, match="task_config must be a table"):
+        render_strip(run, config, SnapshotConfig(envs=1, frames=2, width=64, height=48))

@@ -10,6 +10,7 @@ too) is refused naming the live pid. SIGTERM or SIGINT stops it with a final che
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -19,7 +20,7 @@ from typing import Annotated, Any, Literal
 
 import tyro
 
-from dexteach.envs.vec import make_env
+from dexteach.envs.vec import make_env, run_env_kwargs
 from dexteach.errors import DexteachError
 from dexteach.rl.config import PRESETS, TrainConfig, apply_overrides, thesis
 
@@ -245,7 +246,10 @@ class TrainCmd:
                 if run.get(key):
                     loaded[key] = load_run_demos(run[key], cfg, f"--{key.replace('_', '-')} {run[key]}")
         demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
-        env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **cfg.env_kwargs)
+        env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device,
+                       **run_env_kwargs(cfg.env_kwargs, run.get("task_config")))
+        if dataclasses.is_dataclass(getattr(env, "cfg", None)) and not run.get("task_config"):
+            run["task_config"] = json.loads(json.dumps(dataclasses.asdict(env.cfg)))  # the physics it starts in
         trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out, load_demos=load_teacher_file,
                           prepare_demos=lambda d, spec: prepare_run_demos(d, spec, cfg, f"add-demos {spec}")[0])
         lock = rundir.hold_lock(out)  # held until this process ends: RunDirBusy when another trainer has it
@@ -333,7 +337,7 @@ class EvalCmd:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
         from dexteach.rl.run import actor, checkpoint_of, evaluate, load_policy, load_run
 
-        cfg, _ = load_run(self.run_dir)
+        cfg, run = load_run(self.run_dir)
         checkpoint_of(self.run_dir)  # before the env is built
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
@@ -347,7 +351,7 @@ class EvalCmd:
             min(self.episodes, cfg.num_envs),
             seed=cfg.seed + 10_000,
             device=device,
-            **cfg.env_kwargs,
+            **run_env_kwargs(cfg.env_kwargs, run.get("task_config")),
         )
         policy, _ = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device)
         act = actor(policy, self.deterministic)

@@ -41,15 +41,16 @@ def render_strip(run_dir: Path, config: dict[str, Any], snap: SnapshotConfig) ->
     import torch
     from PIL import Image
 
-    from dexteach.envs.vec import make_env
+    from dexteach.envs.vec import make_env, run_env_kwargs
     from dexteach.render import FrameRenderer
     from dexteach.rl.run import actor, load_policy, load_run
 
     if config.get("task") == "toy":
         raise DexteachError("the toy env has no 3D scene to render")
-    cfg, _ = load_run(run_dir)
+    cfg, run = load_run(run_dir)
     torch.set_num_threads(1)
-    env = make_env(cfg.task, snap.envs, seed=cfg.seed + 20_000, device="cpu", **cfg.env_kwargs)
+    env = make_env(cfg.task, snap.envs, seed=cfg.seed + 20_000, device="cpu",
+                   **run_env_kwargs(cfg.env_kwargs, run.get("task_config")))
     policy, ckpt = load_policy(run_dir, cfg, env.obs_dim, env.action_dim)
     act = actor(policy)
     steps = env.max_episode_steps - 1

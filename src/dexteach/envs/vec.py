@@ -2,7 +2,9 @@
 
 ``toy`` is `dexteach.rl.toy.ToyVecEnv` (no simulator needed), every other name goes through
 ``dexteach.make_vec``. It sits here, below the command line and the console, so that both can build a run's env
-without one importing the other; nothing is imported until it is called.
+without one importing the other; nothing is imported until it is called. `run_env_kwargs` gives a run's
+keyword arguments: the task config it started with, when its run dir stores one, so that resuming, evaluating
+or rendering a run keeps the physics it was trained in after a default (or a physics set) changes.
 """
 
 from __future__ import annotations
@@ -23,3 +25,18 @@ def make_env(task: str, num_envs: int, seed: int = 0, device: str = "cpu", **kwa
     except ImportError as exc:
         raise DexteachError(f"task {task!r} needs dexteach.make_vec, which is not available ({exc})") from exc
     return make_vec(task, num_envs, seed=seed, device=device, **kwargs)
+
+
+def run_env_kwargs(env_kwargs: dict[str, Any], task_config: dict[str, Any] | None) -> dict[str, Any]:
+    """`make_env` keywords for a run: its overrides ``env_kwargs``, pinned to the full ``task_config`` it started with.
+
+    ``task_config`` is the resolved config the run's run.json stores (None for runs from before it was stored, and
+    for the toy env); fields added since it was written take the value they had then
+    (`dexteach.tasks.config.stored_config`). ``preset`` and ``backend`` (not config fields) come from the overrides.
+    """
+    if not task_config:
+        return dict(env_kwargs)
+    from dexteach.tasks.config import stored_config
+
+    keep = {k: v for k, v in env_kwargs.items() if k in ("preset", "backend")}
+    return {**keep, **stored_config(dict(task_config))}

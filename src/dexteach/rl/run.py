@@ -15,7 +15,7 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict
 
 import numpy as np
 import torch
@@ -31,11 +31,16 @@ Act = Callable[[torch.Tensor], torch.Tensor]  # observations (N, obs_dim) -> act
 
 
 class RunInfo(TypedDict):
-    """run.json: the task and the demo files the run was started with (absolute paths, or None)."""
+    """run.json: what the run was started with.
+
+    The task, the demo files (absolute paths, or None) and the resolved task config its env started with
+    (`dataclasses.asdict` of the env's config; absent for the toy env and for runs from before 2026-12-23).
+    """
 
     task: str
     demos: str | None
     replay_demos: str | None
+    task_config: NotRequired[dict[str, Any]]
 
 
 def load_run(run_dir: Path) -> tuple[TrainConfig, RunInfo]:
@@ -54,6 +59,9 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, RunInfo]:
     for key in ("demos", "replay_demos"):
         if not isinstance(run.get(key), str | None):
             raise DexteachError(f"{run_path}: {key} must be a path or null, got {json.dumps(run[key])[:60]}")
+    if not isinstance(run.get("task_config", {}), dict):
+        raise DexteachError(f"{run_path}: task_config must be a table of task settings, got "
+                            f"{json.dumps(run['task_config'])[:60]}")
     return cfg, run  # type: ignore[return-value]  # checked above: the keys RunInfo names
 
 
