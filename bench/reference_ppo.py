@@ -49,13 +49,16 @@ WRENCH_GAIN_COMMIT = "1cff4fd"
 def base_model(run: Path, env: dict) -> str:
     """Which hand-base model a ``physics=reference`` run ran: ``1/6 force`` or ``600 1/s`` ('-' for others).
 
-    An explicit ``base_wrench_gain`` in the run's settings decides; otherwise the commit in its ``git.txt``,
-    before or from `WRENCH_GAIN_COMMIT` (asked of git; '?' where git cannot tell).
+    The gain in the task config its run.json stores, or an explicit ``base_wrench_gain`` in its settings,
+    decides; otherwise the commit in its ``git.txt``, before or from `WRENCH_GAIN_COMMIT` (asked of git; '?'
+    where git cannot tell).
     """
     if env.get("physics") != "reference":
         return "-"
-    if "base_wrench_gain" in env:
-        return "1/6 force" if float(env["base_wrench_gain"]) < 1 else "600 1/s"
+    stored = (read_json_or_none(run / "run.json") or {}).get("task_config") or {}
+    gain = stored.get("base_wrench_gain", env.get("base_wrench_gain"))
+    if gain is not None:
+        return "1/6 force" if float(gain) < 1 else "600 1/s"
     try:
         commit = (run / "git.txt").read_text().split()[0].removesuffix("-dirty")
         newer = subprocess.run(["git", "merge-base", "--is-ancestor", WRENCH_GAIN_COMMIT, commit],
