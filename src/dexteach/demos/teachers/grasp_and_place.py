@@ -19,8 +19,8 @@ DIP = fingers(1.3, curl=0.4, thumb=0.9)
 HALF = fingers(0.5, thumb=0.4)
 #: how far from the bucket's axis the right hand comes down before a shove (m): its rim is 5.5 cm out, and a
 #: hand lowered closer catches it with its curled fingers and tips the light bucket over (at 0.085, `demos
-#: synth --count 6`, seeds 0 and 1: 3/6 and 2/6 succeed, 1/6 and 3/6 under `physics=reference`; at 0.12:
-#: 5/6, 5/6, 3/6, 2/6)
+#: synth --count 6`, seeds 0 and 1: 3/6 and 2/6 succeed, 1/6 and 3/6 under the 600 1/s reference base model
+#: of before 1cff4fd; at 0.12: 5/6, 5/6, 3/6, 2/6; seed 0 under today's `physics=reference`: 5/6)
 CLEAR = 0.12
 
 
