@@ -10,7 +10,6 @@ too) is refused naming the live pid. SIGTERM or SIGINT stops it with a final che
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 import time
@@ -225,6 +224,7 @@ class TrainCmd:
         from dexteach import rundir
         from dexteach.demos.source import load_teacher_file
         from dexteach.rl.runio import CHECKPOINT, load_checkpoint
+        from dexteach.rl.states import task_config_json
         from dexteach.rl.trainer import Trainer, stop_on_signals
 
         cfg, run, out = self._config()
@@ -248,8 +248,9 @@ class TrainCmd:
         demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
         env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device,
                        **run_env_kwargs(cfg.env_kwargs, run.get("task_config")))
-        if dataclasses.is_dataclass(getattr(env, "cfg", None)) and not run.get("task_config"):
-            run["task_config"] = json.loads(json.dumps(dataclasses.asdict(env.cfg)))  # the physics it starts in
+        started = json.loads(task_config_json(env))  # the physics it starts in ({} for the toy env)
+        if started and not run.get("task_config"):
+            run["task_config"] = started
         trainer = Trainer(cfg, env, demos=demos, replay_demos=replay, run_dir=out, load_demos=load_teacher_file,
                           prepare_demos=lambda d, spec: prepare_run_demos(d, spec, cfg, f"add-demos {spec}")[0])
         lock = rundir.hold_lock(out)  # held until this process ends: RunDirBusy when another trainer has it
