@@ -45,8 +45,9 @@ def test_recorder_pd_follows_a_changed_scale(name, factor, monkeypatch):
     assert pd.kd_pos * g_pos / pd.pos_scale == pytest.approx(0.5, rel=0.05)
     assert pd.kd_rot * g_rot / pd.rot_scale == pytest.approx(0.5, rel=0.05)
     # the numbers behind it: 1/60 x transition_scale x 1e5 N and 1/60 x orientation_scale x 1e3 N m per unit
-    assert task.force_scale == pytest.approx(cls.transition_scale * 1e5 / 60)
-    assert task.torque_scale == pytest.approx(cls.orientation_scale * 1e3 / 60)
+    # times PhysX's share of the force on a damped link (1 - 100 / 120: the default physics, `physics=reference`)
+    assert task.force_scale == pytest.approx(cls.transition_scale * 1e5 / 60 / 6)
+    assert task.torque_scale == pytest.approx(cls.orientation_scale * 1e3 / 60 / 6)
 
 
 @pytest.mark.parametrize("name", sorted(TASKS))

@@ -64,17 +64,32 @@ def test_a_hand_held_by_a_contact_pushes_with_the_physx_share_of_its_force(physi
     assert float(env.backend.field("qfrc_constraint")[0, z]) == pytest.approx(833.33 * share, rel=0.06)
 
 
-@pytest.mark.parametrize("key", list(default_rollout.VARIANTS))
-def test_default_physics_is_bit_identical_to_before_the_sets(key):
+def _stored() -> dict[str, np.ndarray]:
     import mujoco
 
     stored = np.load(default_rollout.FIXTURE)
     if str(stored["mujoco_version"]) != mujoco.__version__:
         pytest.skip(f"fixture written with MuJoCo {stored['mujoco_version']}, running {mujoco.__version__}")
+    return stored
+
+
+@pytest.mark.parametrize("key", list(default_rollout.VARIANTS))
+def test_dexteach_physics_is_bit_identical_to_before_the_sets(key):
+    """``physics=dexteach`` with our scissors gives the observations of the builds before the sets (12f4b46)."""
+    stored = _stored()
+    for name, obs in default_rollout.rollout(key, "dexteach").items():
+        assert np.array_equal(obs, stored[name]), name
+
+
+@pytest.mark.parametrize("key", list(default_rollout.VARIANTS))
+def test_default_physics_is_the_reference_set_and_bit_identical_to_its_fixture(key):
+    stored = _stored()
     for name, obs in default_rollout.rollout(key).items():
         assert np.array_equal(obs, stored[name]), name
-    for name, obs in default_rollout.rollout(key, physics="dexteach").items():  # the explicit flag is the same
+    explicit = {"physics": "reference"} | ({"scissors_geometry": "reference"} if key == "open_scissors" else {})
+    for name, obs in default_rollout.rollout(key, **explicit).items():  # the explicit flags are the same
         assert np.array_equal(obs, stored[name]), name
+    assert not np.array_equal(stored[f"default/{key}/30"], stored[f"{key}/30"])  # the two sets differ
 
 
 @pytest.mark.parametrize("key", list(default_rollout.VARIANTS))
@@ -90,7 +105,7 @@ def test_reference_physics_builds_and_steps_stably(key):
         assert torch.isfinite(obs).all() and torch.isfinite(rew).all()
         nan_resets += int(info["nan_resets"].sum())
     assert nan_resets == 0
-    ref = default_rollout.rollout(key, physics="reference")  # and it differs from the default
+    ref = default_rollout.rollout(key, "dexteach", physics="reference")  # and it differs from the dexteach set
     assert any(not np.array_equal(v, np.load(default_rollout.FIXTURE)[k]) for k, v in ref.items())
 
 

@@ -257,14 +257,18 @@ def test_hand_start_reference_puts_the_hands_where_bi_dexhands_does(task, kw):
     np.testing.assert_allclose(_mounts(ref), REFERENCE_STARTS[key], atol=1e-9)
     np.testing.assert_allclose(_mounts(own), [p.pos for p in own.placements().values()], atol=1e-9)
     differs = not np.allclose(_mounts(own), _mounts(ref))
-    assert differs == (key in ("open_scissors", "close_door", "swing_cup"))  # the others start where Bi-DexHands does
+    assert differs == (key in ("close_door", "swing_cup"))  # the others start where Bi-DexHands does
     for hand in ("right", "left"):  # same orientation: only the position is the option's
         assert np.allclose(own.placements()[hand].quat(), ref.hand_placements()[hand].quat())
-    if key == "close_door":  # the reference pose starts 0.37 m from our bars; with the reference door 0.64 / 0.76
-        assert (ref.quantities().dist < 1.4 * ref.reach_threshold).all()
-        high = dexteach.make_vec(task, 1, hand_start="reference", physics="reference")
-        high.reset()
-        np.testing.assert_allclose(high.quantities().dist[0].numpy(), [0.636, 0.756], atol=0.01)
+    if key == "open_scissors":  # our scissors keep our narrower start over their plates
+        old = dexteach.make_vec(task, 1, scissors_geometry="dexteach")
+        assert np.allclose(_mounts(old), [(0.55, 0.12, 0.8), (0.55, -0.12, 0.8)])
+    if key == "close_door":  # the reference pose starts 0.64 / 0.76 m from the reference door's bars (the default
+        # physics), 0.37 from our door's (handles 11.7 cm lower): both within 1.4 x the reach threshold (0.7)
+        np.testing.assert_allclose(ref.quantities().dist[0].numpy(), [0.636, 0.756], atol=0.01)
+        low = dexteach.make_vec(task, 1, hand_start="reference", physics="dexteach")
+        low.reset()
+        assert (low.quantities().dist < 1.4 * low.reach_threshold).all()
 
 
 # ---- the reference scissors (scissors_geometry='reference') -------------------------------------------------------
@@ -290,5 +294,8 @@ def test_reference_scissors_put_the_reward_points_where_bi_dexhands_computes_the
     mujoco.mj_kinematics(m, d)
     np.testing.assert_allclose(d.site_xpos[m.site("scissors_handle_right").id][:2] - d.xpos[m.body("scissors").id][:2],
                                [0.1508 + 0.069825, 0.0329 + 0.00342], atol=1e-3)
-    own = dexteach.make_vec("open_scissors", 1)
+    own = dexteach.make_vec("open_scissors", 1, scissors_geometry="dexteach", physics="dexteach")
     assert own.model.body_subtreemass[own.model.body("scissors").id] == pytest.approx(0.114, abs=1e-3)
+    default = dexteach.make_vec("open_scissors", 1)  # the reference scissors and physics are the default
+    assert default.cfg.scissors_geometry == "reference" and default.cfg.physics == "reference"
+    assert m.body_subtreemass[m.body("scissors").id] == default.model.body_subtreemass[m.body("scissors").id]

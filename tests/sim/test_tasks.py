@@ -131,8 +131,13 @@ def test_action_mapping_hits_joint_limits_and_wrench_scale():
     assert np.allclose(ctrl[0, ids].numpy(), rng[ids, 1]) and np.allclose(ctrl[1, ids].numpy(), rng[ids, 0])
     xfrc = env.backend.field("xfrc_applied")
     fr, fl = (env.model.body(C.name(h, "forearm")).id for h in C.HANDS)
-    assert xfrc[0, fr, 0].item() == pytest.approx(1 / 60 * 0.5 * 1e5)  # 833 N, as the reference
-    assert xfrc[1, fl, 3].item() == pytest.approx(-1 / 60 * 0.1 * 1e3)
+    # 833 N and 1.67 N m, as the reference commands, times PhysX's share on a damped link (1 - 100 / 120 = 1/6:
+    # the default physics); physics=dexteach applies all of it
+    assert xfrc[0, fr, 0].item() == pytest.approx(1 / 60 * 0.5 * 1e5 / 6)
+    assert xfrc[1, fl, 3].item() == pytest.approx(-1 / 60 * 0.1 * 1e3 / 6)
+    full = dexteach.make_vec("open_scissors", 2, physics="dexteach")
+    full.apply_actions(a)
+    assert full.backend.field("xfrc_applied")[0, fr, 0].item() == pytest.approx(1 / 60 * 0.5 * 1e5)
 
 
 def test_observation_slices_are_named_and_scaled():

@@ -88,9 +88,10 @@ class TaskConfig:
     ``mj_step``, and steps 6-16 % faster (BENCHMARKS.md)."""
     nthread: int = 0
     """Physics threads for the C backend; 0 = every CPU this process may use."""
-    physics: Literal["dexteach", "reference"] = "dexteach"
-    """Difficulty-setting physics parameters: ``dexteach`` = this rig's own values (the default); ``reference`` =
-    Bi-DexHands' (docs/simulator.md, "Difficulty parameters"). It fills every physics field below (and the
+    physics: Literal["dexteach", "reference"] = "reference"
+    """Difficulty-setting physics parameters: ``reference`` = Bi-DexHands' (the default since 2026-12-23;
+    docs/simulator.md, "Difficulty parameters"); ``dexteach`` = the values of earlier builds (full base force,
+    lighter objects, MuJoCo's friction rule, no door spring). It fills every physics field below (and the
     task's own, e.g. ``door_density``) left at None; a field set explicitly wins."""
     base_linear_damping: float | None = None
     """Hand-base linear damping rate of MuJoCo's implicit damper, 1/s (slide damping = rate x hand mass): 100

@@ -37,11 +37,12 @@ class ScissorsConfig(TaskConfig):
     on the PartNet hulls)."""
     scissors_hinge_damping: float | None = None
     """Hinge damping, N m s/rad (dexteach 0.02; reference 0: its URDF joint has no dynamics)."""
-    scissors_geometry: Literal["dexteach", "reference"] = "dexteach"
-    """``dexteach``: our scissors (0.40 m, handle plates 0.11 x 0.06 m, reward points 0.166 m from the pivot);
-    ``reference``: Bi-DexHands' PartNet scissors as fitted boxes (0.51 m, handle rings about 0.22 x 0.12 m, its
-    reward points 0.29 m from the pivot, `dexteach.sim.objects.scissors_reference`). Not part of ``physics``:
-    geometry, for the reference-PPO check."""
+    scissors_geometry: Literal["dexteach", "reference"] = "reference"
+    """``reference`` (the default since 2026-12-23): Bi-DexHands' PartNet scissors as fitted boxes (0.51 m,
+    handle rings about 0.22 x 0.12 m, its reward points 0.29 m from the pivot,
+    `dexteach.sim.objects.scissors_reference`), the hands starting where the reference's do; ``dexteach``: the
+    scissors of earlier builds (0.40 m, handle plates 0.11 x 0.06 m, reward points 0.166 m from the pivot), the
+    hands 8 cm closer together over them. Not part of ``physics``: geometry."""
 
     def physics_values(self) -> dict[str, Any]:
         """The scissors' physics fields (the dexteach mass: density 500 on the chosen geometry)."""
@@ -71,7 +72,9 @@ class OpenScissors(BimanualTask):
         builder(spec, pivot, mass=self.cfg.scissors_mass, hinge_damping=self.cfg.scissors_hinge_damping)
 
     def placements(self) -> dict[str, rig.HandPlacement]:
-        """Palms down over the handle rings."""
+        """Palms down over the handles: the reference's poses over its rings, 8 cm closer over our plates."""
+        if self.cfg.scissors_geometry == "reference":
+            return self.reference_placements()
         return {
             "right": rig.HandPlacement((0.55, 0.12, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),
             "left": rig.HandPlacement((0.55, -0.12, 0.8), fingers=(-1, 0, 0), palm=(0, 0, -1)),

@@ -1,9 +1,9 @@
-"""Open the Scissors teacher: push the two handle rings apart about the vertical hinge.
+"""Open the Scissors teacher: spread the two handle rings about the vertical hinge (push or drag the moving one).
 
 Both hands are right-hand models, palm down, fingers towards -x: the right hand's index finger and the left
 hand's little finger are the ones next to the 3 cm gap between the rings. Opening (theta up) swings the moving
 (right, +y) ring towards +y. The episode is short (2.5 s), so a person goes fairly straight for the gap.
-Strategies (k mod 3):
+Strategies on our scissors (`scissors_geometry="dexteach"`; the reference scissors: `_ring_phases`), k mod 3:
 
 0. the right index finger goes down into the gap and pushes the moving ring towards +y; the left hand presses
    the fixed ring onto the table;
@@ -26,6 +26,8 @@ POINT[JOINT_INDEX["FFJ1"]] = 0.0
 REST = fingers(1.3, curl=0.4, thumb=0.9)
 FLAT = fingers(0.9, curl=0.5, thumb=0.6)
 TABLE_Z = 0.6
+RING_LEAD = 0.11  # m: how far ahead of the moving ring's handle point (+y) the drag commands the fingertips
+RING_TOUCH = 0.006  # m above the handle point (2 mm below the ring's top): the drag's fingertip height
 
 
 class OpenScissorsTeacher(Teacher):
@@ -35,6 +37,8 @@ class OpenScissorsTeacher(Teacher):
     manipulation_phases = ("push the moving ring",)
 
     def phases(self, view) -> list[Phase]:
+        if view.task.cfg.scissors_geometry == "reference":
+            return self._ring_phases(view)
         hr, hl = (lambda: view.handle(0)), (lambda: view.handle(1))
         s = self.strategy
         j = self.jitter(0.003) * [1, 1, 0]
@@ -69,4 +73,35 @@ class OpenScissorsTeacher(Teacher):
         ph += [Phase("push the moving ring", self.dur(0.9), lambda v: goal(gap(-0.004, reach)))]
         ph += [Phase("rest the fingers on the ring", self.dur(0.35), lambda v: goal(
             hr() + [0.0, -0.005, 0.012], fr=REST, poi="tips"))]
+        return ph
+
+    def _ring_phases(self, view) -> list[Phase]:
+        """The plan for the reference scissors (`scissors_geometry="reference"`), whose rings are solid and lie
+        side by side with no gap a finger fits in: the right hand's fingertips rest on the moving ring and drag
+        it round the hinge by friction, the command leading the ring by ``lead`` along +y, while the left hand
+        holds the fixed ring down. The tips aim just below the ring's top (``RING_TOUCH``): pressed down to the
+        table the ring would drag on it instead."""
+        hr, hl = (lambda: view.handle(0)), (lambda: view.handle(1))
+        s = self.strategy
+        j = self.jitter(0.003) * [1, 1, 0]
+        lead = RING_LEAD + float(self.rng.uniform(0.0, 0.01))
+
+        def on_ring(dz: float, ahead: float = 0.0):
+            return hr() + np.array([0.0, ahead, dz]) + j
+
+        def goal(right, left_dz=-0.012, fr=PRESS):
+            return Goal(np.stack([right, hl() + [0.0, -0.01, left_dz]]), ("tips", "tips"), np.stack([fr, PRESS]))
+
+        ph = [Phase("reach over the moving ring", self.dur(0.6), lambda v: goal(on_ring(0.04), 0.02))]
+        ph += self.hesitate(p=0.3)
+        if s == 1:  # too light a touch first: the fingertips slide over the ring
+            ph += [Phase("touch the ring", self.dur(0.3), lambda v: goal(on_ring(RING_TOUCH + 0.006))),
+                   Phase("drag (slips)", self.dur(0.3), lambda v: goal(on_ring(RING_TOUCH + 0.008, 0.03)))]
+        elif s == 2:  # lands on the fixed ring first, lifts, moves over
+            ph += [Phase("first try (the fixed ring)", self.dur(0.3), lambda v: goal(hl() + [0.0, 0.02, 0.01])),
+                   Phase("re-grasp", self.dur(0.3), lambda v: goal(on_ring(0.05)))]
+        ph += [Phase("fingertips onto the ring", self.dur(0.3), lambda v: goal(on_ring(RING_TOUCH)))]
+        ph += self.glitch(hand=1, p=0.3)
+        ph += [Phase("drag the moving ring", self.dur(1.0), lambda v: goal(on_ring(RING_TOUCH, lead)))]
+        ph += [Phase("rest the fingers on the ring", self.dur(0.35), lambda v: goal(on_ring(0.012), fr=REST))]
         return ph
