@@ -76,11 +76,13 @@ class OpenScissorsTeacher(Teacher):
         return ph
 
     def _ring_phases(self, view) -> list[Phase]:
-        """The plan for the reference scissors (`scissors_geometry="reference"`), whose rings are solid and lie
-        side by side with no gap a finger fits in: the right hand's fingertips rest on the moving ring and drag
-        it round the hinge by friction, the command leading the ring by ``lead`` along +y, while the left hand
-        holds the fixed ring down. The tips aim just below the ring's top (``RING_TOUCH``): pressed down to the
-        table the ring would drag on it instead."""
+        """The plan for the reference scissors (`scissors_geometry="reference"`): drag the moving ring round.
+
+        Their rings are solid and lie side by side with no gap a finger fits in, so the right hand's fingertips
+        rest on the moving ring and drag it round the hinge by friction, the command leading the ring by
+        ``lead`` along +y, while the left hand holds the fixed ring down. The tips aim just below the ring's top
+        (``RING_TOUCH``): pressed down to the table the ring would drag on it instead.
+        """
         hr, hl = (lambda: view.handle(0)), (lambda: view.handle(1))
         s = self.strategy
         j = self.jitter(0.003) * [1, 1, 0]
