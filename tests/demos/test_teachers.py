@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from dexteach import TASKS
-from dexteach.demos.record import Recorder
+from dexteach.demos.record import Recorder, SceneView
 from dexteach.demos.teachers import TEACHERS, make_teacher, synth_episode
 
 torch.set_num_threads(1)
@@ -42,3 +42,19 @@ def test_teachers_registered_and_distinct():
     assert set(TEACHERS) == set(TASKS)  # every simulator task has a teacher
     a, b = make_teacher("close_door", 0, 0), make_teacher("close_door", 1, 0)
     assert a.strategy != b.strategy and a.name != b.name
+
+
+@pytest.mark.parametrize("geometry", ["reference", "dexteach"])
+def test_scissors_teacher_opens_either_scissors(geometry):
+    """Demo 0 of `demos synth --task open_scissors --seed 0` succeeds on both scissors: the ring drag on the
+    reference's solid rings (the gap plan fails there, 3/6 of the six demos, demo 0 among them), the gap plan on
+    our earlier scissors (under their physics, `physics=dexteach`)."""
+    from dexteach.tasks import make_vec
+
+    extra = {} if geometry == "reference" else {"physics": "dexteach"}
+    task = make_vec("open_scissors", 1, nthread=1, scissors_geometry=geometry, **extra)
+    teacher = make_teacher("open_scissors", 0, seed=0)
+    ep = synth_episode(Recorder(task, "thesis"), teacher, seed=0)
+    assert ep.succeeded
+    names = [p.name for p in make_teacher("open_scissors", 0, seed=0).phases(SceneView(task))]
+    assert ("drag the moving ring" in names) == (geometry == "reference")
