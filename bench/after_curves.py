@@ -3,8 +3,9 @@
 Before: the PPO arms of Figs. 5-8 (``docs/results/fig{5,6,7,8}-small``, `physics=dexteach` with our earlier
 scissors). After: ``docs/results/physics-reference-small`` (today's default). Both are read at the same budget
 (1500 iterations; Figs. 5 and 7 ran 2000, cut there): per seed the mean normalised return over the last 5 % of
-those iterations, as `dexteach experiment report` computes a final value, and the mean success rate over the
-same iterations (the report's "final success" is the last logged value alone). Only finished trials count.
+those iterations, as `dexteach experiment report` computes a final value, and the mean of the logged success
+rate (the share over the trainer's window of recent episodes) over the same iterations (the report's "final
+success" is its last value alone). Only finished trials count.
 
     python bench/after_curves.py [--results docs/results] [--budget 1500]
 """
