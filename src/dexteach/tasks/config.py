@@ -75,9 +75,9 @@ class TaskConfig:
     hand_start: Literal["dexteach", "reference"] = "dexteach"
     """Where the two hand mounts start: ``dexteach`` = the task's own poses, placed for our objects so that
     "reach" is a real subtask (every eq. 20 sum >= 1.4 x the reach threshold at reset); ``reference`` =
-    Bi-DexHands' start positions, for the reference-PPO check. They differ on the inward door, the scissors and
-    the cup (docs/simulator.md, reset distances); on the inward door the reference pose starts within 1.4 x the
-    reach threshold of our handles."""
+    Bi-DexHands' start positions, for the reference-PPO check. They differ on the inward door, the cup and our
+    earlier scissors (``scissors_geometry="dexteach"``; docs/simulator.md, reset distances); on the inward door
+    the reference pose starts within 1.4 x the reach threshold of the handles."""
     forearm_collision: bool = True
     """Keep the forearm's convex mesh in collisions (off brings MuJoCo Warp closer to the C engine)."""
     explode_qvel: float = 1.0e3
