@@ -413,11 +413,36 @@ def test_a_run_keeps_the_task_config_it_started_with(tmp_path):
     _edit_json(run / "run.json", lambda t: json.dumps({**json.loads(t), "task_config": {
         **json.loads(t)["task_config"], "base_wrench_gain": 0.5}}))
     cfg, info = load_run(run)
-    env = make_env("open_scissors", 1, **run_env_kwargs(cfg.env_kwargs, info.get("task_config")))
+    env = make_env("open_scissors", 1, **run_env_kwargs("open_scissors", cfg.env_kwargs, info.get("task_config")))
     assert env.cfg.base_wrench_gain == 0.5 and env.force_scale == pytest.approx(833.33 / 2, rel=1e-4)
     r = _cli("train", "--resume", str(run), "--iterations", "4", "--no-progress")
     assert r.returncode == 0, r.stderr
     assert json.loads((run / "run.json").read_text())["task_config"]["base_wrench_gain"] == 0.5  # kept
+    assert _cli("eval", str(run), "--episodes", "1").returncode == 0
+
+
+def test_a_run_from_before_stored_configs_resumes_in_the_physics_and_scissors_of_its_day(tmp_path):
+    """A run.json without ``task_config`` (every run begun before 2026-12-23) was trained under that day's
+    defaults, ``physics=dexteach`` and our earlier scissors: resume, eval and the env builder keep those (an
+    override the run set stays), and the resumed run stores that config, not today's defaults."""
+    from dexteach.envs.vec import make_env, run_env_kwargs
+    from dexteach.rl.run import load_run
+
+    run = tmp_path / "run"
+    assert _cli(*_train_args("open_scissors", run, 2)).returncode == 0
+    assert json.loads((run / "run.json").read_text())["task_config"]["physics"] == "reference"  # today's
+    _edit_json(run / "run.json", lambda t: json.dumps({k: v for k, v in json.loads(t).items() if k != "task_config"}))
+    cfg, info = load_run(run)
+    env = make_env("open_scissors", 1, **run_env_kwargs("open_scissors", cfg.env_kwargs, info.get("task_config")))
+    assert (env.cfg.physics, env.cfg.scissors_geometry, env.cfg.base_wrench_gain) == ("dexteach", "dexteach", 1.0)
+    assert env.cfg.max_episode_steps == 10  # the run's own override
+    door = make_env("close_door", 1, **run_env_kwargs("close_door", {"physics": "reference"}, None))
+    assert door.cfg.physics == "reference" and not hasattr(door.cfg, "scissors_geometry")  # an override wins
+    r = _cli("train", "--resume", str(run), "--iterations", "4", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    kept = json.loads((run / "run.json").read_text())["task_config"]
+    assert (kept["physics"], kept["scissors_geometry"], kept["door_density"] if "door_density" in kept else None,
+            kept["scissors_mass"]) == ("dexteach", "dexteach", None, pytest.approx(0.114, abs=1e-3))
     assert _cli("eval", str(run), "--episodes", "1").returncode == 0
 
 

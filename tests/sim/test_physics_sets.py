@@ -202,3 +202,32 @@ def test_a_demo_file_of_the_600_model_replays_with_that_model(tmp_path):
     assert task_for(ds).force_scale == pytest.approx(833.33, rel=1e-4)
     assert replay_episode(ds, 0, "states").max_obs_err == 0.0
     assert replay_episode(ds, 0, "actions").max_obs_err == 0.0  # open loop: the same physics, so the same path
+
+
+def test_a_demo_file_from_before_the_default_change_replays_in_its_physics(tmp_path):
+    """A scissors file recorded under the earlier default and stored by a build that had neither ``physics`` nor
+    ``scissors_geometry`` loads with `physics=dexteach` and our earlier scissors, so it replays exactly (today's
+    defaults would build the reference's scissors: a different scene)."""
+    import json
+
+    import h5py
+
+    from dexteach.demos import load_demos
+    from dexteach.demos.replay import replay_episode, task_for
+
+    path = tmp_path / "old.hdf5"
+    r = subprocess.run([sys.executable, "-m", "dexteach.cli", "demos", "synth", "--task", "open_scissors", "--count",
+                        "1", "--max-steps", "30", "--out", str(path), "--env", "physics=dexteach",
+                        "scissors_geometry=dexteach"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(path, "r+") as f:  # as a build before the fields wrote it
+        meta = json.loads(f.attrs["dexteach"])
+        for name in ("physics", "scissors_geometry"):
+            del meta["task_config"][name]
+        f.attrs["dexteach"] = json.dumps(meta)
+    ds = load_demos(path)
+    assert (ds.task_config["physics"], ds.task_config["scissors_geometry"]) == ("dexteach", "dexteach")
+    env = task_for(ds)
+    assert env.cfg.scissors_mass == pytest.approx(0.114, abs=1e-3) and env.cfg.base_wrench_gain == 1.0
+    assert replay_episode(ds, 0, "states").max_obs_err == 0.0
+    assert replay_episode(ds, 0, "actions").max_obs_err == 0.0

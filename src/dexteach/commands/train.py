@@ -246,8 +246,9 @@ class TrainCmd:
                 if run.get(key):
                     loaded[key] = load_run_demos(run[key], cfg, f"--{key.replace('_', '-')} {run[key]}")
         demos, replay = (loaded[k][0] if k in loaded else None for k in ("demos", "replay_demos"))
-        env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device,
-                       **run_env_kwargs(cfg.env_kwargs, run.get("task_config")))
+        env_kwargs = cfg.env_kwargs if self.resume is None else run_env_kwargs(cfg.task, cfg.env_kwargs,
+                                                                                run.get("task_config"))
+        env = make_env(cfg.task, cfg.num_envs, seed=cfg.seed, device=cfg.device, **env_kwargs)
         started = json.loads(task_config_json(env))  # the physics it starts in ({} for the toy env)
         if started and not run.get("task_config"):
             run["task_config"] = started
@@ -352,7 +353,7 @@ class EvalCmd:
             min(self.episodes, cfg.num_envs),
             seed=cfg.seed + 10_000,
             device=device,
-            **run_env_kwargs(cfg.env_kwargs, run.get("task_config")),
+            **run_env_kwargs(cfg.task, cfg.env_kwargs, run.get("task_config")),
         )
         policy, _ = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device)
         act = actor(policy, self.deterministic)

@@ -50,7 +50,7 @@ def render_strip(run_dir: Path, config: dict[str, Any], snap: SnapshotConfig) ->
     cfg, run = load_run(run_dir)
     torch.set_num_threads(1)
     env = make_env(cfg.task, snap.envs, seed=cfg.seed + 20_000, device="cpu",
-                   **run_env_kwargs(cfg.env_kwargs, run.get("task_config")))
+                   **run_env_kwargs(cfg.task, cfg.env_kwargs, run.get("task_config")))
     policy, ckpt = load_policy(run_dir, cfg, env.obs_dim, env.action_dim)
     act = actor(policy)
     steps = env.max_episode_steps - 1

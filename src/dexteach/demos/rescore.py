@@ -26,7 +26,7 @@ from dexteach.demos.dataset import DemoDataset
 from dexteach.demos.record import StateCodec
 from dexteach.errors import DexteachError
 from dexteach.tasks import PRESETS, TASKS, BimanualTask, build_config
-from dexteach.tasks.config import TaskConfig, stored_config
+from dexteach.tasks.config import TaskConfig, predating_overrides, stored_config
 
 #: Config fields that change only what is computed from a state (or the run's randomisation), never the physics.
 SCORING_KEYS = frozenset({"reward", "obs_layout", "clip_obs", "max_episode_steps", "explode_qvel", "nthread",
@@ -53,16 +53,17 @@ def recorded_task_config(dataset: DemoDataset, path: str | Path | None = None) -
     """(the full task config the demos were recorded under, "" or a note saying it was assumed)."""
     full = getattr(dataset, "task_config", None)
     if not full and path is not None:
-        full = stored_config(_file_task_config(Path(path)))
+        full = stored_config(_file_task_config(Path(path)), dataset.task)
     if full:
         return dict(full), ""
     cls = TASKS[dataset.task]
     legacy = dict((dataset.config or {}).get("task_config") or {})
-    cfg = dataclasses.asdict(build_config(cls.config_type, legacy))
-    if set(cfg) <= set(legacy):  # a full config kept under config["task_config"]
-        return cfg, ""
+    if "timestep" in legacy:  # a full config kept under config["task_config"]
+        return dataclasses.asdict(build_config(cls.config_type, stored_config(legacy, dataset.task))), ""
+    cfg = dataclasses.asdict(build_config(cls.config_type, predating_overrides(dataset.task, legacy)))
     extra = f" plus its stored overrides {legacy}" if legacy else ""
-    return cfg, f"the demo file stores no task configuration (an older file): assuming {dataset.task}'s defaults{extra}"
+    return cfg, (f"the demo file stores no task configuration (an older file): assuming {dataset.task}'s defaults "
+                 f"before 2026-12-23{extra}")
 
 
 def _file_task_config(path: Path) -> dict[str, Any] | None:

@@ -27,16 +27,19 @@ def make_env(task: str, num_envs: int, seed: int = 0, device: str = "cpu", **kwa
     return make_vec(task, num_envs, seed=seed, device=device, **kwargs)
 
 
-def run_env_kwargs(env_kwargs: dict[str, Any], task_config: dict[str, Any] | None) -> dict[str, Any]:
-    """`make_env` keywords for a run: its overrides ``env_kwargs``, pinned to the full ``task_config`` it started with.
+def run_env_kwargs(task: str, env_kwargs: dict[str, Any], task_config: dict[str, Any] | None) -> dict[str, Any]:
+    """`make_env` keywords for a ``task`` run: its overrides, pinned to the full ``task_config`` it started with.
 
-    ``task_config`` is the resolved config the run's run.json stores (None for runs from before it was stored, and
-    for the toy env); fields added since it was written take the value they had then
-    (`dexteach.tasks.config.stored_config`). ``preset`` and ``backend`` (not config fields) come from the overrides.
+    ``env_kwargs`` are the run's overrides; ``task_config`` is the resolved config its run.json stores. Fields
+    added since it was written take the value they had then (`dexteach.tasks.config.stored_config`). None (or
+    empty) for the toy env and for runs from before it was stored, which all predate 2026-12-23's default
+    change: those keep the earlier defaults their overrides do not set
+    (`dexteach.tasks.config.predating_overrides`). ``preset`` and ``backend`` (not config fields) come from the
+    overrides.
     """
-    if not task_config:
-        return dict(env_kwargs)
-    from dexteach.tasks.config import stored_config
+    from dexteach.tasks.config import predating_overrides, stored_config
 
+    if not task_config:
+        return predating_overrides(task, env_kwargs)
     keep = {k: v for k, v in env_kwargs.items() if k in ("preset", "backend")}
-    return {**keep, **stored_config(dict(task_config))}
+    return {**keep, **stored_config(dict(task_config), task)}

@@ -154,20 +154,49 @@ class TaskConfig:
         return "start" if self.obs_layout == "default" else "world"
 
 
-#: Fields added after demo files and start-state files began storing the full task config, with the value every
-#: build before them used: a stored config lacking one gets it (`stored_config`), so a file recorded under the
-#: 600 1/s reference base model is rebuilt with that model, not with today's share of the force on top.
-ADDED_FIELDS: dict[str, Any] = {"base_wrench_gain": 1.0}
+#: Defaults that changed on 2026-12-23 (the reference's physics and scissors), with their earlier values: a run
+#: or a file that stores no full task config was made before then, so these fields take the earlier value unless
+#: its overrides set them (`predating_overrides`).
+CHANGED_DEFAULTS: dict[str, Any] = {"physics": "dexteach", "scissors_geometry": "dexteach"}
+#: Fields added (or whose default changed) after demo files, start-state files and runs began storing the full
+#: task config, with the value every build before them used: a stored config lacking one gets it
+#: (`stored_config`), so a file recorded under the 600 1/s reference base model is rebuilt with that model, not
+#: with today's share of the force on top, and one recorded before the physics sets with their ``dexteach``.
+ADDED_FIELDS: dict[str, Any] = {"base_wrench_gain": 1.0, **CHANGED_DEFAULTS}
 
 
-def stored_config(cfg: dict[str, Any] | None) -> dict[str, Any] | None:
-    """A full task config as a file stored it, with `ADDED_FIELDS` it predates set to their earlier values.
+def _fields_of(task: str | None) -> set[str]:
+    """The config fields of ``task`` (a registry name); the shared `TaskConfig` fields for None or the toy env."""
+    from dexteach.tasks import TASKS
 
-    A dict without ``timestep`` holds overrides only (older files), and is returned as it is.
+    cfg_type = TASKS[task].config_type if task in TASKS else TaskConfig
+    return {f.name for f in dataclasses.fields(cfg_type)}
+
+
+def stored_config(cfg: dict[str, Any] | None, task: str | None = None) -> dict[str, Any] | None:
+    """A full task config as a file or run stored it, with the `ADDED_FIELDS` it predates at their earlier values.
+
+    Only fields of ``task``'s config are added (the shared ones for None). A dict without ``timestep`` holds
+    overrides only (older files), and is returned as it is.
     """
     if not cfg or "timestep" not in cfg:
         return cfg
-    return {**ADDED_FIELDS, **cfg}
+    fields = _fields_of(task)
+    return {**{k: v for k, v in ADDED_FIELDS.items() if k in fields}, **cfg}
+
+
+def predating_overrides(task: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The overrides of a ``task`` run or file that stores no full config, its earlier defaults pinned.
+
+    Such a run or file was made before `CHANGED_DEFAULTS` changed, so those it does not set keep their earlier
+    values. The toy env has none of them.
+    """
+    from dexteach.tasks import TASKS
+
+    if task not in TASKS:
+        return dict(overrides)
+    fields = _fields_of(task)
+    return {**{k: v for k, v in CHANGED_DEFAULTS.items() if k in fields}, **overrides}
 
 
 NOISE_PAIRS = ("obs_noise", "action_noise", "obs_noise_correlated", "action_noise_correlated")
