@@ -82,8 +82,9 @@ def test_old_file_assumes_defaults_and_says_so(tmp_path):
     _, path = _record("open_scissors", tmp_path)
     _set_file_task_config(path, None)  # a file from before demos stored their task config
     cfg, note = recorded_task_config(load_demos(path), path)
-    assert "stores no task configuration" in note and "assuming open_scissors's defaults" in note
-    assert cfg == dataclasses.asdict(TASKS["open_scissors"].config_type())
+    assert "stores no task configuration" in note and "assuming open_scissors's defaults before 2026-12-23" in note
+    earlier = TASKS["open_scissors"].config_type(physics="dexteach", scissors_geometry="dexteach")
+    assert cfg == dataclasses.asdict(earlier) and cfg["scissors_mass"] == pytest.approx(0.114, abs=1e-3)
 
 
 def test_stored_task_config_is_used(tmp_path):

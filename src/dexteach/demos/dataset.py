@@ -380,10 +380,12 @@ def load_demos(path: str | os.PathLike, expect_task: str | None = None) -> DemoD
         raise
     except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:
         raise DexteachError(f"cannot read demo file {path} (truncated or corrupt?): {exc}") from None
+    from dexteach.tasks import config_type  # the registry imports the engine: only here
+
     return DemoDataset(episodes, meta["task"], meta.get("subtasks", ()), meta.get("config"),
                        meta.get("retargeter", ""), meta.get("git_commit", ""), meta.get("filter"),
                        meta.get("obs_dim"), meta.get("action_dim"),
-                       stored_config(meta.get("task_config"), meta["task"]))
+                       stored_config(meta.get("task_config"), config_type(meta["task"])))
 
 
 def export_minari(dataset: DemoDataset, dataset_id: str, description: str = "", author: str = "dexteach",

@@ -51,16 +51,16 @@ def run_task_config(task: str, env_kwargs: dict[str, Any]) -> TaskConfig:
 
 def recorded_task_config(dataset: DemoDataset, path: str | Path | None = None) -> tuple[dict[str, Any], str]:
     """(the full task config the demos were recorded under, "" or a note saying it was assumed)."""
+    cls = TASKS[dataset.task]
     full = getattr(dataset, "task_config", None)
     if not full and path is not None:
-        full = stored_config(_file_task_config(Path(path)), dataset.task)
+        full = stored_config(_file_task_config(Path(path)), cls.config_type)
     if full:
         return dict(full), ""
-    cls = TASKS[dataset.task]
     legacy = dict((dataset.config or {}).get("task_config") or {})
     if "timestep" in legacy:  # a full config kept under config["task_config"]
-        return dataclasses.asdict(build_config(cls.config_type, stored_config(legacy, dataset.task))), ""
-    cfg = dataclasses.asdict(build_config(cls.config_type, predating_overrides(dataset.task, legacy)))
+        return dataclasses.asdict(build_config(cls.config_type, stored_config(legacy, cls.config_type))), ""
+    cfg = dataclasses.asdict(build_config(cls.config_type, predating_overrides(cls.config_type, legacy)))
     extra = f" plus its stored overrides {legacy}" if legacy else ""
     return cfg, (f"the demo file stores no task configuration (an older file): assuming {dataset.task}'s defaults "
                  f"before 2026-12-23{extra}")

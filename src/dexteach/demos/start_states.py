@@ -105,7 +105,9 @@ def _from_npz(path: Path, codec, task: str) -> StartStates:
         cfg = json.loads(str(data["task_config"])) if "task_config" in data else None
     except json.JSONDecodeError:
         cfg = None
-    return StartStates(states, str(path), stored_config(cfg, task))
+    from dexteach.tasks import config_type
+
+    return StartStates(states, str(path), stored_config(cfg, config_type(task)))
 
 
 def _matching_obs(obs: np.ndarray, codec) -> np.ndarray | None:

@@ -37,9 +37,10 @@ def run_env_kwargs(task: str, env_kwargs: dict[str, Any], task_config: dict[str,
     (`dexteach.tasks.config.predating_overrides`). ``preset`` and ``backend`` (not config fields) come from the
     overrides.
     """
+    from dexteach.tasks import config_type
     from dexteach.tasks.config import predating_overrides, stored_config
 
     if not task_config:
-        return predating_overrides(task, env_kwargs)
+        return predating_overrides(config_type(task), env_kwargs)
     keep = {k: v for k, v in env_kwargs.items() if k in ("preset", "backend")}
-    return {**keep, **stored_config(dict(task_config), task)}
+    return {**keep, **stored_config(dict(task_config), config_type(task))}

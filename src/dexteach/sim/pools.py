@@ -7,10 +7,8 @@ collision on, 64 envs x 300 control steps of uniform random actions, seed 0): th
 over the pool (C counts; MuJoCo Warp can make a few more, e.g. 3 instead of 1 for the forearm mesh on the table),
 the most contacts in one world and the most constraint rows (nefc) in one world. Margins: nconmax ~1.5-2.5x the
 pool peak (the pooled mean is smooth at thousands of worlds), ncon_world ~1.5x the single-world max, njmax ~1.3x
-the single-world nefc max (rounded up to 16). Those counts are of ``physics="dexteach"`` with our earlier
-scissors; under today's default (the reference physics and scissors, 2026-12-23) the same run stays inside every
-pool (peak pool mean / one world's contacts / one world's nefc: grasp_and_place 38.6 / 45 / 216, open_scissors
-8.0 / 15 / 94, close_door 2.6 / 9 / 78 both variants, swing_cup 6.6 / 12 / 78). Re-check at 4k+ worlds on a GPU.
+the single-world nefc max (rounded up to 16). The tasks' pools were sized under their physics of 2026-12-21
+(``physics="dexteach"``); each task notes the same counts under today's default. Re-check at 4k+ worlds on a GPU.
 """
 
 from __future__ import annotations

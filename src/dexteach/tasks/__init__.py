@@ -7,7 +7,7 @@ from typing import Any
 from dexteach.errors import DexteachError, check_choice
 from dexteach.tasks.base import BimanualTask
 from dexteach.tasks.close_door import CloseDoor
-from dexteach.tasks.config import PRESETS, build_config
+from dexteach.tasks.config import PRESETS, TaskConfig, build_config
 from dexteach.tasks.grasp_and_place import GraspAndPlace
 from dexteach.tasks.open_scissors import OpenScissors
 from dexteach.tasks.swing_cup import SwingCup
@@ -20,6 +20,11 @@ TASKS: dict[str, type[BimanualTask]] = {
 def task_names() -> list[str]:
     """The registered task names, in registry order (what ``--task`` accepts besides ``toy``)."""
     return list(TASKS)
+
+
+def config_type(task: str) -> type[TaskConfig] | None:
+    """The config class of a registered task, None for other names (the toy env)."""
+    return TASKS[task].config_type if task in TASKS else None
 
 
 def make_vec(task: str, num_envs: int, seed: int = 0, device: str = "cpu", *, backend: str = "c",
@@ -39,4 +44,4 @@ def make_vec(task: str, num_envs: int, seed: int = 0, device: str = "cpu", *, ba
     return cls(int(num_envs), seed=seed, device=device, config=cfg, backend=backend)
 
 
-__all__ = ["TASKS", "make_vec", "task_names", "BimanualTask"]
+__all__ = ["TASKS", "make_vec", "task_names", "config_type", "BimanualTask"]

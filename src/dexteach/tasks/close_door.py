@@ -67,7 +67,8 @@ class CloseDoor(BimanualTask):
     object_body = "door"
     handle_sites = ("door_handle_right", "door_handle_left")
     #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
-    #: 2.9 at its peak, one world at most 19 contacts, constraint rows (nefc) p99 77, max 118.
+    #: 2.9 at its peak, one world at most 19 contacts, constraint rows (nefc) p99 77, max 118 (``physics=dexteach``).
+    #: Today's default, every third step: pool mean / one world / nefc max 2.6 / 9 / 78 (both variants).
     warp_pool = PoolSize(nconmax=8, njmax=160, ncon_world=32)
     camera = ((1.7, -1.3, 1.6), (0.3, 0.0, 0.55))
 

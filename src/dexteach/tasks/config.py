@@ -165,37 +165,32 @@ CHANGED_DEFAULTS: dict[str, Any] = {"physics": "dexteach", "scissors_geometry": 
 ADDED_FIELDS: dict[str, Any] = {"base_wrench_gain": 1.0, **CHANGED_DEFAULTS}
 
 
-def _fields_of(task: str | None) -> set[str]:
-    """The config fields of ``task`` (a registry name); the shared `TaskConfig` fields for None or the toy env."""
-    from dexteach.tasks import TASKS
-
-    cfg_type = TASKS[task].config_type if task in TASKS else TaskConfig
-    return {f.name for f in dataclasses.fields(cfg_type)}
+def _fields_of(cfg_type: type[TaskConfig] | None) -> set[str]:
+    """The field names of ``cfg_type`` (the shared `TaskConfig` ones for None)."""
+    return {f.name for f in dataclasses.fields(cfg_type or TaskConfig)}
 
 
-def stored_config(cfg: dict[str, Any] | None, task: str | None = None) -> dict[str, Any] | None:
+def stored_config(cfg: dict[str, Any] | None, cfg_type: type[TaskConfig] | None = None) -> dict[str, Any] | None:
     """A full task config as a file or run stored it, with the `ADDED_FIELDS` it predates at their earlier values.
 
-    Only fields of ``task``'s config are added (the shared ones for None). A dict without ``timestep`` holds
-    overrides only (older files), and is returned as it is.
+    Only fields of ``cfg_type`` (the task's config class; the shared ones for None) are added. A dict without
+    ``timestep`` holds overrides only (older files), and is returned as it is.
     """
     if not cfg or "timestep" not in cfg:
         return cfg
-    fields = _fields_of(task)
+    fields = _fields_of(cfg_type)
     return {**{k: v for k, v in ADDED_FIELDS.items() if k in fields}, **cfg}
 
 
-def predating_overrides(task: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    """The overrides of a ``task`` run or file that stores no full config, its earlier defaults pinned.
+def predating_overrides(cfg_type: type[TaskConfig] | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The overrides of a run or file that stores no full config, its earlier defaults pinned.
 
-    Such a run or file was made before `CHANGED_DEFAULTS` changed, so those it does not set keep their earlier
-    values. The toy env has none of them.
+    Such a run or file was made before `CHANGED_DEFAULTS` changed, so the fields of ``cfg_type`` (the task's
+    config class) among them that it does not set keep their earlier values. None (the toy env): unchanged.
     """
-    from dexteach.tasks import TASKS
-
-    if task not in TASKS:
+    if cfg_type is None:
         return dict(overrides)
-    fields = _fields_of(task)
+    fields = _fields_of(cfg_type)
     return {**{k: v for k, v in CHANGED_DEFAULTS.items() if k in fields}, **overrides}
 
 

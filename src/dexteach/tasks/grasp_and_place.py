@@ -28,7 +28,8 @@ class GraspAndPlace(BimanualTask):
     object_body = "bucket"
     handle_sites = ("bucket_center", "cube_center")
     #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
-    #: 37.3 at its peak, one world at most 79 contacts, constraint rows (nefc) p99 239, max 375.
+    #: 37.3 at its peak, one world at most 79 contacts, constraint rows (nefc) p99 239, max 375 (``physics=dexteach``).
+    #: Today's default, every third step: pool mean / one world / nefc max 38.6 / 45 / 216.
     warp_pool = PoolSize(nconmax=64, njmax=496, ncon_world=128)
 
     @property

@@ -61,7 +61,8 @@ class OpenScissors(BimanualTask):
     object_body = "scissors"
     handle_sites = ("scissors_handle_right", "scissors_handle_left")
     #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
-    #: 11.0 at its peak, one world at most 35 contacts, constraint rows (nefc) p99 123, max 202.
+    #: 11.0 at its peak, one world at most 35 contacts, constraint rows (nefc) p99 123, max 202 (``physics=dexteach``).
+    #: Today's default, every third step: pool mean / one world / nefc max 8.0 / 15 / 94 (reference scissors).
     warp_pool = PoolSize(nconmax=24, njmax=272, ncon_world=56)
     reward_range = (-1.5, 6.95)
 

@@ -54,7 +54,8 @@ class SwingCup(BimanualTask):
     object_body = "cup"
     handle_sites = ("cup_handle_right", "cup_handle_left")
     #: MuJoCo Warp pools, from C-engine counts with random actions (`dexteach.sim.pools`): pool mean per world
-    #: 8.0 at its peak, one world at most 17 contacts, constraint rows (nefc) p99 91, max 116.
+    #: 8.0 at its peak, one world at most 17 contacts, constraint rows (nefc) p99 91, max 116 (``physics=dexteach``).
+    #: Today's default, every third step: pool mean / one world / nefc max 6.6 / 12 / 78.
     warp_pool = PoolSize(nconmax=16, njmax=160, ncon_world=32)
     reward_range = (-3.0, 49.0)
     camera = ((-0.55, -0.45, 1.0), (0.1, 0.0, 0.66))
