@@ -49,13 +49,16 @@ class CloseDoorTeacher(Teacher):
         lead = {0: (0.0, 0.0), 1: (0.0, 1.0), 2: (1.0, 0.0)}[s]  # which hand waits (1 = late)
         ph = [Phase("approach the bars", self.dur(0.8), lambda v: goal(0.05, 0.05))]
         ph += self.hesitate()
-        ph += [Phase("touch the bars", self.dur(0.6), lambda v: goal(0.02, 0.02))]
+        # brief touches and a firm push leave the demo slack in the 250-step episode: under today's physics (a
+        # sixth of the force, top speed 0.28 m/s) the plan of 2026-12-21 (touch 0.6 s, first hand 1.0 s, 12 cm)
+        # succeeded in its last steps and clones a little slower ran out of time (docs/results/bc/README.md)
+        ph += [Phase("touch the bars", self.dur(0.2), lambda v: goal(0.02, 0.02))]
         if any(lead):
-            ph += [Phase("one hand pushes first", self.dur(1.0),
+            ph += [Phase("one hand pushes first", self.dur(0.4),
                          lambda v: goal(0.02 - 0.05 * (1 - lead[0]), 0.02 - 0.05 * (1 - lead[1])))]
         ph += self.glitch()
-        # the aim 12 cm past the bars: a firm push (at 5 cm the leaves close too slowly against the reference
-        # physics' hinge spring and damped bases: 0/6 demos succeed there, 6/6 at 12 cm; 6/6 here either way)
-        ph += [Phase("push closed", self.dur(2.2), lambda v: goal(-0.12, -0.12))]
+        # the aim 16 cm past the bars: a firm push (at 5 cm the leaves closed too slowly against the hinge spring and
+        # the damped bases: 0/6 demos succeeded there under the 600 1/s base model, 6/6 at 12 cm)
+        ph += [Phase("push closed", self.dur(2.2), lambda v: goal(-0.16, -0.16))]
         ph += [Phase("hold", self.dur(0.4), None)]
         return ph
