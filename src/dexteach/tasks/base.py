@@ -614,8 +614,8 @@ class BimanualTask(ABC):
     def _stable(self, row: torch.Tensor, time_min: torch.Tensor) -> torch.Tensor:
         """(N,) bool: the engine did not rewind time (see `_step`) and the velocities did not explode."""
         qvel = row[:, self._nq : self._nq + self._nv]
-        calm = qvel.abs().amax(dim=1) <= self.cfg.explode_qvel  # false for NaN
-        return calm.logical_and_((self.backend.field("time") < time_min).logical_not_())
+        calm = torch.linalg.vector_norm(qvel, ord=torch.inf, dim=1) <= self.cfg.explode_qvel  # false for NaN
+        return calm.logical_and_(self.backend.field("time") >= time_min)
 
     def _reset_envs(self, ids: torch.Tensor, done: torch.Tensor) -> None:
         # the start state is always the same: write its rows instead of asking the engine to reset

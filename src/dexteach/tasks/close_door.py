@@ -123,10 +123,13 @@ class CloseDoor(BimanualTask):
             qpos0[self.model.jnt_qposadr[self.model.joint(f"door_hinge_{hand}").id]] = math.pi / 2
         return qpos0
 
+    def extra_quantities(self, src: torch.Tensor, q: Quantities) -> dict[str, torch.Tensor]:
+        """|h_rh - h_lh|: the horizontal gap between the handle points (eq. 23's term and the success test)."""
+        return {"handle_gap": (q.handles[:, 0, 1] - q.handles[:, 1, 1]).abs_()}
+
     def reward_terms(self, q: Quantities) -> R.Terms:
         """Eq. 23 (or the reference's gated two-hand version)."""
-        gap = q.handles[:, 0, 1] - q.handles[:, 1, 1]
-        return R.close_door(q.dist[:, 0], q.dist[:, 1], gap, self.cfg.reward, outward=self.outward)
+        return R.close_door(q.dist[:, 0], q.dist[:, 1], q.extra["handle_gap"], self.cfg.reward, outward=self.outward)
 
     def failure(self, q: Quantities) -> torch.Tensor:
         """A hand strayed."""
@@ -134,4 +137,4 @@ class CloseDoor(BimanualTask):
 
     def success(self, q: Quantities) -> torch.Tensor:
         """The handle points are within 0.5 m of each other horizontally."""
-        return (q.handles[:, 0, 1] - q.handles[:, 1, 1]).abs() < 0.5
+        return q.extra["handle_gap"] < 0.5

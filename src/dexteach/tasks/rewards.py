@@ -48,7 +48,7 @@ def open_scissors(r_d: torch.Tensor, l_d: torch.Tensor, angle: torch.Tensor, var
 
 def close_door(r_d: torch.Tensor, l_d: torch.Tensor, handle_gap: torch.Tensor, variant: str,
                outward: bool = False) -> Terms:
-    """Eq. 23: 3 - r_d - 2 |h_rh - h_lh| (the printed formula has no l_d term).
+    """Eq. 23: 3 - r_d - 2 |h_rh - h_lh| (the printed formula has no l_d term); ``handle_gap``: h_rh - h_lh.
 
     Reference: B - r_d - l_d + (1 - 2 |y_rh - y_lh|) if r_d, l_d < 0.5, with B = 2 inward and 6 outward.
     """
@@ -73,8 +73,10 @@ def swing_cup(r_d: torch.Tensor, l_d: torch.Tensor, rot: torch.Tensor, variant: 
 
 def total(terms: Terms) -> torch.Tensor:
     """The reward: the sum of its terms."""
-    out = None
-    for v in terms.values():
-        out = v.clone() if out is None else out + v
-    assert out is not None
+    first, *rest = terms.values()
+    if not rest:
+        return first.clone()
+    out = first + rest[0]
+    for v in rest[1:]:
+        out += v
     return out
