@@ -127,9 +127,10 @@ class BCConfig:
     of the clone on its demo pairs (the maximum-likelihood std of a Gaussian around the cloned mean), clamped
     to [std_min, the current std]: the sampled policy then acts like the clone instead of drowning it in noise.
     Measured both ways: at BC time 'residual' wins (docs/results/bc/: six scripted close_door demos, n_e 10,
-    sampled success 0.03 with 'keep', 1.00 with 'residual'); but the quickstart's ibc-rl run (1000 iterations)
-    ended at training success 0.06 with it, where 'keep' gave 0.57: the small std starves PPO's exploration. The
-    default stays 'keep' until the figure re-runs compare the learning curves."""
+    sampled success 0.03 with 'keep', 1.00 with 'residual'); but the quickstart's ibc-rl run (scissors, 1000
+    iterations) ends at training success 0.00 with it, where 'keep' gives 0.95 (today's tasks, 2026-12-24;
+    0.06 against 0.57 before them): every replay sets the std back to the residual, about 0.1, and PPO never
+    widens it. Hence 'keep'."""
     std_min: float = 0.05
     """Lower bound of the std that std='residual' sets (keeps some exploration where the clone fits exactly)."""
     aux_weight: float = 0.0
