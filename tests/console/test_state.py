@@ -124,3 +124,18 @@ def test_matches_the_trainers_own_stuck_window(tmp_path):
     assert s["iteration"] == 25 and s["threshold"] == 1e9
     kinds = [e["event"] for r in run.tail.rows for e in r["events"]]
     assert "stuck" in kinds  # the window was cleared at least once on the way
+
+
+def test_a_completion_threshold_is_shown_against_the_completion_share_not_r_bar():
+    cfg = {"stuck": {"enabled": True, "window": 4}, "iterations": 100, "method": "ibc-rl"}
+    ev = _ev(0, "thresholds", thresholds=[0.7], measures=["subtask_done_rate"])
+    rows = [{"iteration": 0, "events": [ev, _ev(0, "subtask_start", subtask=0)]},
+            {**_row(1, None), "subtask_done_rate": 0.9},  # R_e not full yet: nothing to compare
+            {**_row(2, 250.0), "subtask_done_rate": 0.25}]
+    s = schedule_state(rows[:2], cfg, ["reach", "manipulation"])
+    assert (s["measure"], s["threshold"], s["value"]) == ("subtask_done_rate", 0.7, None)
+    s = schedule_state(rows, cfg, ["reach", "manipulation"])
+    assert (s["measure"], s["threshold"], s["value"], s["r_bar"]) == ("subtask_done_rate", 0.7, 0.25, 250.0)
+    old = [{"iteration": 0, "events": [_ev(0, "thresholds", thresholds=[5.0])]}, _row(1, 2.5)]  # an older run
+    s = schedule_state(old, cfg, ["reach", "manipulation"])
+    assert (s["measure"], s["value"]) == ("r_bar", 2.5)

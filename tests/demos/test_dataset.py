@@ -147,3 +147,17 @@ def test_select_episodes_in_order_and_bad_index(episode_factory):
     assert sub.filter_params == ds.filter_params and sub.task == ds.task
     with pytest.raises(DexteachError, match=r"episode index 3 out of range: the demos have 3 episode\(s\) \(0..2\)"):
         ds.select([0, 3])
+
+
+def test_completes_flags_every_demo_in_order_and_feeds_human_completion(episode_factory, tmp_path):
+    from dexteach.rl.demos import ConcatDemos, human_completion
+
+    # demo 1 never leaves the reach (split past its end): 2 of 3 complete subtask 0, none completes subtask 1
+    eps = [episode_factory(t=20, seed=0, split=8), episode_factory(t=20, seed=1, split=25),
+           episode_factory(t=20, seed=2, split=0)]
+    ds = DemoDataset(eps, "swing_cup", ("reach", "swing"), {"dt": 1 / 60}, "thesis-bend", "abc123", None)
+    back = load_demos(save_demos(ds, tmp_path / "d.hdf5"))
+    assert back.completes(0).tolist() == [True, False, True] and back.completes(1).tolist() == [False] * 3
+    assert back.subtask_lengths(1).size == 2  # per demo *containing* the subtask: not a per-demo flag
+    assert human_completion(back, 0) == pytest.approx(2 / 3)
+    assert human_completion(ConcatDemos([back, back.select([1])]), 0) == pytest.approx(2 / 4)

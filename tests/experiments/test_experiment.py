@@ -189,15 +189,15 @@ def test_a_trial_dir_of_another_spec_is_refused(grid):
 
 
 KILL = """
-# ppo is killed mid-way; ibc-rl's demos have no rewards (fine for the spec check, not for eq 14's threshold), so
-# it fails in the trial (Ray retries it once)
+# ppo is killed mid-way; ibc-rl's demos have no rewards (fine for the spec check, not for eq 14's threshold on
+# returns, which switch_on=return selects), so it fails in the trial (Ray retries it once)
 tasks = ["toy"]
 methods = ["ppo", "ibc-rl"]
 seeds = [0]
 iterations = 60
 num_envs = 8
 demos = "{bad}"
-cfg = {{ log = {{ save_interval = 2 }} }}
+cfg = {{ log = {{ save_interval = 2 }}, curriculum = {{ switch_on = "return" }} }}
 [resources]
 max_retries = 1
 """

@@ -166,14 +166,15 @@ def test_train_cli_rescores_filters_and_logs_the_demos(tmp_path, cup_demo):
 
     run = tmp_path / "run"
     res = _cli("train", "--task", "swing_cup", "--demos", f"{cup_demo}:1", "--preset", "small", "--num-envs", 4,
-               "--iterations", 1, "--env", "reward=bidexhands", "--cfg", "torch_threads=1", "--no-progress",
+               "--iterations", 1, "--env", "reward=bidexhands", "--cfg", "torch_threads=1",
+               "curriculum.switch_on=return", "--no-progress",
                "--no-tensorboard", "--on-missing-demos", "continue", "--out", run)
     assert res.returncode == 0, res.stderr
     ev = _events(run)
     demos = ev["demos"]
     assert demos["rescored"] == ["reward"] and demos["episodes"] == 1 and demos["pairs"] == 12
     assert demos["filter"]["method"] == "thesis" and 0 < demos["changed_share"] < 1
-    # eq 14 thresholds come from the bidexhands-scored returns of demo 1, not the stored thesis-reward ones
+    # eq 14 (switch_on=return) thresholds: the bidexhands-scored returns of demo 1, not the stored thesis ones
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["filter"] == to_dict(cfg_from_json(cfg))["filter"] == demos["filter"]
     ds = load_demos(cup_demo).select([1])

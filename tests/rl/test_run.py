@@ -129,3 +129,16 @@ def test_add_demos_reads_through_the_given_loader(cfg_factory, tmp_path):
     save_npz(tmp_path / "d.npz", toy_demos(2))
     with pytest.raises(DexteachError, match="reads no demo files"):  # a resume that must reload added demos
         Trainer(cfg, ToyVecEnv(4)).load_state_dict({**tr.state_dict(), "added_demos": [str(tmp_path / "d.npz")]})
+
+
+def test_a_config_from_before_switch_on_keeps_the_return_switch(cfg_factory, tmp_path):
+    import json
+
+    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=tmp_path)
+    tr.train(1)
+    (tmp_path / "run.json").write_text('{"task": "toy", "demos": null, "replay_demos": null}')
+    assert load_run(tmp_path)[0].curriculum.switch_on == "completion"  # written today: the default
+    data = json.loads((tmp_path / "config.json").read_text())
+    del data["curriculum"]["switch_on"]  # as a run started before the field existed wrote it
+    (tmp_path / "config.json").write_text(json.dumps(data))
+    assert load_run(tmp_path)[0].curriculum.switch_on == "return"  # it resumes under the rule it started with

@@ -2,8 +2,19 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
-from dexteach.rl import ArrayDemos, StuckReplay, SubtaskCurriculum, ToyVecEnv, Trainer, human_return, is_stuck
+from dexteach.errors import DexteachError
+from dexteach.rl import (
+    ArrayDemos,
+    StuckReplay,
+    SubtaskCurriculum,
+    ToyVecEnv,
+    Trainer,
+    human_completion,
+    human_return,
+    is_stuck,
+)
 from dexteach.rl.config import StuckConfig
 
 
@@ -73,7 +84,7 @@ def _trainer(cfg_factory, **curriculum):
 
 
 def test_threshold_from_demos_is_weight_times_human_return(cfg_factory):
-    tr = _trainer(cfg_factory, weight=(0.5,))
+    tr = _trainer(cfg_factory, weight=(0.5,), switch_on="return")
     cur = tr.plugins[0]
     assert isinstance(cur, SubtaskCurriculum)
     assert cur.thresholds(tr) == [pytest.approx(0.5 * 20.0)]
@@ -88,7 +99,7 @@ def test_threshold_with_negative_rewards_interpolates_from_lowest_return(cfg_fac
 def test_positive_human_return_uses_eq14_as_printed_even_with_negative_rewards(cfg_factory):
     # L = -1 * 10 = -10; r_h = 20 from the demos: printed eq 14 gives 0.5 * 20 = 10, the generalised form
     # would give -10 + 0.5 * (20 + 10) = 5
-    tr = _trainer(cfg_factory, weight=(0.5,))
+    tr = _trainer(cfg_factory, weight=(0.5,), switch_on="return")
     tr.env.reward_range = (-1.0, 1.0)
     assert tr.plugins[0].thresholds(tr) == [pytest.approx(10.0)]
     tr.plugins[0].on_start(tr)
@@ -98,7 +109,7 @@ def test_positive_human_return_uses_eq14_as_printed_even_with_negative_rewards(c
 
 
 def test_offset_form_restores_the_old_thresholds(cfg_factory):
-    tr = _trainer(cfg_factory, weight=(0.5,), threshold_form="offset")
+    tr = _trainer(cfg_factory, weight=(0.5,), threshold_form="offset", switch_on="return")
     tr.env.reward_range = (-1.0, 1.0)  # L = -10, r_h = 20: -10 + 0.5 * 30 = 5
     assert tr.plugins[0].thresholds(tr) == [pytest.approx(5.0)]
     assert tr.plugins[0].threshold_parts(tr)[0]["printed"] == pytest.approx(10.0)
@@ -137,3 +148,62 @@ def test_no_demos_and_no_override_never_switches(cfg_factory):
     cfg = cfg_factory("ibc-rl", num_envs=4)
     tr = Trainer(cfg, ToyVecEnv(4))
     assert tr.plugins[0].thresholds(tr) == [math.inf]
+
+
+def test_human_completion_counts_the_demos_whose_labels_move_past_the_subtask():
+    # demos 0 and 1 reach subtask 1; demo 2 stays in subtask 0 to its end: 2 of 3 complete subtask 0
+    sub = np.array([0, 1, 0, 0, 1, 0, 0, 0])
+    ep = np.array([0, 0, 1, 1, 1, 2, 2, 2])
+    d = ArrayDemos(np.zeros((8, ToyVecEnv.obs_dim), np.float32), np.zeros((8, 2), np.float32), sub, ep,
+                   np.ones(8), task="toy", subtasks=ToyVecEnv.subtasks)
+    assert human_completion(d, 0) == pytest.approx(2 / 3)
+    with pytest.raises(DexteachError, match="last one"):
+        human_completion(d, 1)
+    # a file without subtask names (npz): the env's count decides; no demo leaves the reach: share 0
+    bare = ArrayDemos(np.zeros((3, ToyVecEnv.obs_dim), np.float32), np.zeros((3, 2), np.float32), np.zeros(3),
+                      np.zeros(3), task="toy")
+    assert bare.subtasks == () and human_completion(bare, 0, 2) == 0.0
+
+
+def test_completion_switch_compares_the_subtask_done_rate_not_the_return(cfg_factory):
+    tr = _trainer(cfg_factory, weight=(0.7,))  # switch_on="completion", the default; both hand demos complete
+    cur = tr.plugins[0]
+    part = cur.threshold_parts(tr)[0]
+    assert part["measure"] == "subtask_done_rate" and part["r_h"] == pytest.approx(1.0)
+    assert cur.thresholds(tr) == [pytest.approx(0.7)]
+    cur.on_start(tr)
+    ev = next(e for e in tr.events if e["event"] == "thresholds")
+    assert ev["measures"] == ["subtask_done_rate"] and ev["formula"] == ["w_p*completion"]
+    # a return far above eq 14's w_p r_h = 14 does not switch; nor a full rate before R_e is full (r_bar None)
+    for m in [{"r_bar": 1e6, "subtask_done_rate": 0.69}, {"r_bar": None, "subtask_done_rate": 1.0}]:
+        cur.after_iteration(tr, m)
+        assert tr.subtask == 0
+    cur.after_iteration(tr, {"r_bar": -5.0, "subtask_done_rate": 0.7})
+    assert tr.subtask == 1
+    switch = next(e for e in tr.events if e["event"] == "subtask_switch")
+    assert switch["reason"] == "subtask_done_rate 0.7 >= r_thre^0 0.7"
+
+
+def test_return_overrides_select_the_return_measure(cfg_factory):
+    tr = _trainer(cfg_factory, weight=(0.5,), human_returns=(30.0,))
+    assert tr.plugins[0].threshold_parts(tr)[0]["measure"] == "r_bar"
+    assert tr.plugins[0].thresholds(tr) == [pytest.approx(15.0)]
+
+
+class _ReachOnceEnv(ToyVecEnv):
+    """The first subtask's predicate holds at step 3 of every episode of env 0 only, never at an episode's end."""
+
+    def step(self, actions):
+        at3 = self.t == 2  # the step that makes t = 3
+        obs, rew, term, trunc, info = super().step(actions)
+        info["subtask_done"] = at3 & (torch.arange(self.num_envs) == 0)
+        return obs, rew, term, trunc, info
+
+
+def test_subtask_done_rate_counts_episodes_where_the_predicate_held_at_any_step(cfg_factory):
+    cfg = cfg_factory("ppo", num_envs=4)
+    cfg.ppo.num_steps = 20  # two 10-step episodes per env and iteration
+    tr = Trainer(cfg, _ReachOnceEnv(4, max_episode_steps=10, grab_radius=0.0))
+    m = tr.iterate()
+    assert m["episodes"] == 8 and m["subtask_done_rate"] == pytest.approx(2 / 8)
+    assert sum(tr.state_dict()["episodes"][3]) == 2.0

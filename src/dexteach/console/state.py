@@ -21,9 +21,9 @@ from typing import Any
 from dexteach import rundir
 from dexteach.console.paths import relative
 
-CURVE_KEYS = ("iteration", "env_steps", "normalised_return", "success_rate", "mean_episode_return", "r_bar",
-              "subtask", "r_u")
-EVENT_KEYS = ("iteration", "event", "reason", "subtask", "name", "epochs", "pairs", "thresholds")
+CURVE_KEYS = ("iteration", "env_steps", "normalised_return", "success_rate", "subtask_done_rate",
+              "mean_episode_return", "r_bar", "subtask", "r_u")
+EVENT_KEYS = ("iteration", "event", "reason", "subtask", "name", "epochs", "pairs", "thresholds", "measures")
 COMMAND_EVENTS = frozenset({"command", "command_rejected", "command_dropped", "command_merged"})  # the teacher's rows
 
 
@@ -129,24 +129,32 @@ def schedule_state(rows: list[dict[str, Any]], config: dict[str, Any], subtask_n
     window = int(stuck_cfg.get("window", 100))
     r_u: dict[str, Any] | None = None  # the trainer's last logged R_u state
     thresholds: list[float | None] | None = None
+    measures: list[str] | None = None  # per threshold, the metrics key it is compared with (older runs: r_bar)
     subtask = iteration = env_steps = since = None
     r_bar = None
+    last: dict[str, Any] = {}
     events: list[dict[str, Any]] = []
     for row in rows:
         evs = row.get("events", [])
         for e in evs:
             if e.get("event") == "thresholds" and isinstance(e.get("thresholds"), list):
                 thresholds = [_finite(t) for t in e["thresholds"]]
+                ms = e.get("measures")
+                measures = [str(m) for m in ms] if isinstance(ms, list) else None
             if e.get("event") in ("subtask_start", "subtask_switch") and isinstance(e.get("subtask"), int):
                 subtask, since = e["subtask"], e.get("iteration")
         if "env_steps" in row:
             iteration, env_steps, subtask = row.get("iteration"), row.get("env_steps"), row.get("subtask", subtask)
             r_bar = _finite(row.get("r_bar"))
+            last = row
             r_u = row["r_u"] if isinstance(row.get("r_u"), dict) else r_u
         events.extend(evs)
-    threshold = None
+    threshold = measure = None
     if thresholds is not None and isinstance(subtask, int) and subtask < len(thresholds):
         threshold = thresholds[subtask]
+        measure = measures[subtask] if measures and subtask < len(measures) else "r_bar"
+    # what the threshold is compared with now (R_e full, as the schedule reads it), None before
+    value = r_bar if measure in (None, "r_bar") or r_bar is None else _finite(last.get(measure))
     names = list(subtask_names or [])
     return {
         "iteration": iteration or 0,
@@ -160,6 +168,8 @@ def schedule_state(rows: list[dict[str, Any]], config: dict[str, Any], subtask_n
         "r_bar": r_bar,
         "threshold": threshold,
         "thresholds": thresholds,
+        "measure": measure,
+        "value": value,
         "stuck": {"enabled": bool(stuck_cfg.get("enabled", True)), "window": _count(r_u, "window", window),
                   "filled": _count(r_u, "filled"), "best": _finite((r_u or {}).get("best")),
                   "since_best": _count(r_u, "since_best"), "logged": r_u is not None},

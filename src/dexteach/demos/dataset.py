@@ -179,6 +179,10 @@ class DemoDataset:
         """Per demo containing ``subtask`` (same order as `subtask_returns`): its number of steps."""
         return np.array([int(m.sum()) for _, m in self._with_subtask(subtask)], dtype=int)
 
+    def completes(self, subtask: int) -> np.ndarray:
+        """Per demo (all, in order): whether a step is labelled after ``subtask`` (it completed that subtask)."""
+        return np.array([bool((ep.subtask > subtask).any()) for ep in self.episodes], dtype=bool)
+
     def filtered(self, config: FilterConfig | None = None) -> DemoDataset:
         """A new dataset whose ``actions`` are eq 15-16 applied to ``actions_raw`` (raw arrays are shared).
 

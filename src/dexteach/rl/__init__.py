@@ -23,7 +23,7 @@ from dexteach.rl.config import (
     thesis,
 )
 from dexteach.rl.control import send_command
-from dexteach.rl.demos import ArrayDemos, DemoData, DemoLoader, human_return, load_npz, save_npz
+from dexteach.rl.demos import ArrayDemos, DemoData, DemoLoader, human_completion, human_return, load_npz, save_npz
 from dexteach.rl.ppo import PPO, gaussian_kl, ppo_loss
 from dexteach.rl.schedule import StuckReplay, SubtaskCurriculum, WarmStart, is_stuck
 from dexteach.rl.storage import RolloutStorage, compute_gae
@@ -54,6 +54,7 @@ __all__ = [
     "bc_loss",
     "compute_gae",
     "gaussian_kl",
+    "human_completion",
     "human_return",
     "is_stuck",
     "load_npz",

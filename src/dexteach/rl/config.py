@@ -156,10 +156,25 @@ class CurriculumConfig:
 
     weight: tuple[float, ...] = (0.7,)
     """w_p^i in [0, 1], one per subtask or a single value for all."""
+    switch_on: Literal["completion", "return"] = "completion"
+    """What the switch out of the first subtask compares. 'return': eq 14 as printed, r_bar >= w_p r_h (r_h
+    from the demos' return rate, `dexteach.rl.demos.human_return`). 'completion': the share of the last N
+    episodes (R_e's window) in which the first subtask's predicate held at some step (the env's
+    ``info["subtask_done"]``, the predicate that labels the demos) >= w_p times the share of the demos that
+    complete it (`dexteach.rl.demos.human_completion`): the thesis's reading of the threshold, "robots have
+    roughly learned the i-th subtask". Why not 'return' by default: a return rate mixes in what the other
+    reward terms pay. On grasp-and-place (eq 21 pays 0.18 per step for the objects standing 0.4 m apart,
+    whatever the hands do) it switched at the first full window, iteration 122, when 25 % of the episodes had
+    reached; 'completion' switched at 350, at 71 %. On the other three tasks the clone of the reach demos
+    reaches at once and both switch within two iterations of each other (docs/learning.md, "What the switch
+    compares"). Later subtask boundaries use 'return' (the env reports only the first subtask's predicate);
+    `thresholds` or `human_returns` (return units) also select 'return'."""
     human_returns: tuple[float, ...] | None = None
-    """Override r_h^i (episode-return units, one per subtask); None derives it from the demos."""
+    """Override r_h^i (episode-return units, one per subtask; selects switch_on='return'); None derives it from
+    the demos."""
     thresholds: tuple[float, ...] | None = None
-    """Override the thresholds r_thre^i (episode-return units); wins over weight and human_returns."""
+    """Override the thresholds r_thre^i (episode-return units; selects switch_on='return'); wins over weight and
+    human_returns."""
     threshold_form: Literal["thesis", "offset"] = "thesis"
     """'thesis': r_thre = w_p r_h as printed (the offset form only where r_h <= 0); 'offset': always
     L + w_p (r_h - L) with L the lowest possible return (the behaviour before issue 9)."""

@@ -42,6 +42,10 @@ class DemoData(Protocol):
 
     def subtask_lengths(self, subtask: int) -> np.ndarray: ...
 
+    def completes(self, subtask: int) -> np.ndarray:
+        """Per demo (all of them, in order): whether a step is labelled after ``subtask`` (bool)."""
+        ...
+
 
 DemoLoader = Callable[[str], DemoData]
 """Reads a demo spec (a path, or ``PATH:0,2,5``) into `DemoData`; one-line `DexteachError` when it cannot."""
@@ -135,6 +139,11 @@ class ArrayDemos:
         """Per demo, the number of steps of `subtask`."""
         return self._per_episode(subtask, np.ones(len(self.subtask)))
 
+    def completes(self, subtask: int) -> np.ndarray:
+        """Per demo: whether a step is labelled after `subtask`."""
+        later = self.subtask > subtask
+        return np.array([bool(later[self.episode == e].any()) for e in self._episodes], dtype=bool)
+
 
 class ConcatDemos:
     """Several `DemoData` seen as one (used by teach-cmd add-demos)."""
@@ -158,6 +167,10 @@ class ConcatDemos:
     def subtask_lengths(self, subtask: int) -> np.ndarray:
         """Concatenated per-demo lengths."""
         return np.concatenate([p.subtask_lengths(subtask) for p in self.parts])
+
+    def completes(self, subtask: int) -> np.ndarray:
+        """Concatenated per-demo completion flags."""
+        return np.concatenate([p.completes(subtask) for p in self.parts])
 
 
 def save_npz(path: str | Path, demos: ArrayDemos) -> None:
@@ -215,6 +228,21 @@ def validate_demos(demos: DemoData, task: str, obs_dim: int, action_dim: int, su
         raise DexteachError(f"demo action_dim {demos.action_dim} != env action_dim {action_dim}")
     if demos.subtasks and subtasks and tuple(demos.subtasks) != tuple(subtasks):
         raise DexteachError(f"demo subtasks {tuple(demos.subtasks)} != env subtasks {tuple(subtasks)}")
+
+
+def human_completion(demos: DemoData, subtask: int, num_subtasks: int | None = None) -> float:
+    """The share of the demos that complete `subtask`: those with at least one step labelled after it.
+
+    A demo's labels move past a subtask the step its predicate first holds (the recorder's labelling), so this
+    is the demonstrators' rate of what the learner's ``subtask_done_rate`` measures for the first subtask.
+    ``num_subtasks`` is the env's count (default: the demos' names; files without names have none). 0 where no
+    demo completes it.
+    """
+    n = num_subtasks if num_subtasks is not None else len(demos.subtasks)
+    if subtask + 1 >= n:
+        raise DexteachError(f"subtask {subtask} is the last one: nothing after it to complete")
+    done = np.asarray(demos.completes(subtask), dtype=bool)
+    return float(done.mean()) if done.size else 0.0
 
 
 def human_return(demos: DemoData, subtask: int, max_episode_steps: int) -> float:

@@ -49,6 +49,9 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, RunInfo]:
     if not cfg_path.is_file() or not run_path.is_file():
         raise DexteachError(f"{run_dir} is not a run dir ({rundir.CONFIG} / {rundir.RUN} missing)")
     data = rundir.read_json(cfg_path)
+    cur = data.get("curriculum")
+    if isinstance(cur, dict) and "switch_on" not in cur:  # written before the field (2026-12-24): eq 14 on r_bar
+        cur["switch_on"] = "return"
     try:  # from_dict validates every value against its field's type and bounds (rl.config.validate)
         cfg = from_dict(TrainConfig, data)
     except (DexteachError, TypeError, ValueError, KeyError) as exc:

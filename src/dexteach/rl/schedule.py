@@ -15,6 +15,11 @@ The ``thresholds`` event logs the printed value and the one used. ``r_h^i`` come
 unless ``CurriculumConfig.human_returns`` overrides it; ``CurriculumConfig.thresholds`` overrides r_thre itself.
 The last subtask has no threshold: it runs to the iteration budget.
 
+What the first threshold compares (``CurriculumConfig.switch_on``): ``completion`` (the default) puts the share
+of the last N episodes that completed the first subtask (the trainer's ``subtask_done_rate``) against w_p times
+the demos' share (`dexteach.rl.demos.human_completion`), checked once R_e is full as r_bar is; ``return`` is eq
+14 as printed above. A threshold part says which it uses (``measure``: ``subtask_done_rate`` or ``r_bar``).
+
 Stuck (eq 19): R_u holds the last M values of r_bar, one per iteration once R_e is full. When R_u is full and
 its oldest entry is its maximum (r_bar_max = r_bar_1: no increase within M iterations), the learner is stuck:
 BC on D_m^i for n'_e epochs, then R_u is cleared so the next check needs M fresh iterations. R_u is also
@@ -29,7 +34,10 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
 from dexteach.rl.config import CurriculumConfig, StuckConfig
-from dexteach.rl.demos import human_return
+from dexteach.rl.demos import human_completion, human_return
+
+#: The metrics key each switch measure reads (``thresholds`` events name it per subtask).
+MEASURES = {"completion": "subtask_done_rate", "return": "r_bar"}
 
 if TYPE_CHECKING:
     from dexteach.rl.trainer import Trainer
@@ -143,7 +151,7 @@ class StuckReplay(_Base):
 
 
 class SubtaskCurriculum(_Base):
-    """Learns subtasks in order: BC on D^i at each subtask start, switch when r_bar >= r_thre^i (eq 14)."""
+    """Learns subtasks in order: BC on D^i at each subtask start, switch when the measure crosses r_thre^i (eq 14)."""
 
     name = "curriculum"
 
@@ -162,29 +170,38 @@ class SubtaskCurriculum(_Base):
         self._logged_version = trainer.demos_version
         trainer.log_event("thresholds", reason, thresholds=[p["used"] for p in parts],
                           printed=[p["printed"] for p in parts], human_returns=[p["r_h"] for p in parts],
-                          formula=[p["formula"] for p in parts])
+                          formula=[p["formula"] for p in parts], measures=[p["measure"] for p in parts])
 
     def on_subtask(self, trainer: Trainer, subtask: int) -> None:
         """BC on D^i for n_e epochs (waits for demos when configured)."""
         trainer.run_bc(subtask, trainer.cfg.bc.epochs, reason=f"start of subtask {subtask}", wait_if_missing=True)
 
     def after_iteration(self, trainer: Trainer, metrics: dict[str, Any]) -> None:
-        """Switch to the next subtask when r_bar crosses this subtask's threshold."""
+        """Switch to the next subtask when this subtask's measure crosses its threshold.
+
+        The measure is r_bar or the completion share; either is read only once R_e is full (r_bar not None).
+        """
         if self._logged_version is not None and self._logged_version != trainer.demos_version:
             self._log_thresholds(trainer, "r_thre recomputed: a teacher added demos")
         i, r_bar = trainer.subtask, metrics.get("r_bar")
         if i is None or r_bar is None or i >= self.num_subtasks - 1:
             return
-        thr = self.thresholds(trainer)[i]
-        if r_bar >= thr:
-            trainer.set_subtask(i + 1, reason=f"r_bar {r_bar:.4g} >= r_thre^{i} {thr:.4g}")
+        part = self.threshold_parts(trainer)[i]
+        key, thr = part["measure"], part["used"]
+        value = metrics.get(key)
+        if value is not None and value >= thr:
+            trainer.set_subtask(i + 1, reason=f"{key} {value:.4g} >= r_thre^{i} {thr:.4g}")
 
     def thresholds(self, trainer: Trainer) -> list[float]:
         """r_thre^i for i < n-1 (inf where neither demos nor an override define it)."""
         return [p["used"] for p in self.threshold_parts(trainer)]
 
     def threshold_parts(self, trainer: Trainer) -> list[dict[str, Any]]:
-        """Per subtask i < n-1: r_h, the printed eq 14 value w_p r_h, the value used and which formula gave it."""
+        """Per subtask i < n-1: r_h, the printed eq 14 value w_p r_h, the value used, its formula and ``measure``.
+
+        r_h is the demos' return (or, for the completion switch, their completion share); ``measure`` is the
+        metrics key the threshold is compared with.
+        """
         if self._cache is not None and self._cache[0] == trainer.demos_version:
             return self._cache[1]
         n, cfg = self.num_subtasks - 1, self.cfg
@@ -194,18 +211,25 @@ class SubtaskCurriculum(_Base):
         for i in range(n):
             if cfg.thresholds is not None:
                 thr = float(cfg.thresholds[min(i, len(cfg.thresholds) - 1)])
-                out.append({"r_h": None, "printed": thr, "used": thr, "formula": "override"})
+                out.append({"r_h": None, "printed": thr, "used": thr, "formula": "override", "measure": "r_bar"})
                 continue
             w = float(cfg.weight[min(i, len(cfg.weight) - 1)])
+            has_demos = trainer.demos is not None and trainer.demos.num_episodes > 0
+            if i == 0 and cfg.switch_on == "completion" and cfg.human_returns is None and has_demos:
+                h = human_completion(trainer.demos, 0, self.num_subtasks)
+                out.append({"r_h": h, "printed": w * h, "used": w * h, "formula": "w_p*completion",
+                            "measure": MEASURES["completion"]})
+                continue
             if cfg.human_returns is not None:
                 r_h = float(cfg.human_returns[min(i, len(cfg.human_returns) - 1)])
             elif trainer.demos is not None and trainer.demos.num_episodes:
                 r_h = human_return(trainer.demos, i, env.max_episode_steps)
             else:  # no demos: no threshold, the subtask runs until a teacher moves on
-                out.append({"r_h": None, "printed": math.inf, "used": math.inf, "formula": "no demos"})
+                out.append({"r_h": None, "printed": math.inf, "used": math.inf, "formula": "no demos",
+                            "measure": MEASURES[cfg.switch_on] if i == 0 else "r_bar"})
                 continue
             used, formula = threshold(w, r_h, low, always_offset=cfg.threshold_form == "offset")
-            out.append({"r_h": r_h, "printed": w * r_h, "used": used, "formula": formula})
+            out.append({"r_h": r_h, "printed": w * r_h, "used": used, "formula": formula, "measure": "r_bar"})
         self._cache = (trainer.demos_version, out)
         return out
 

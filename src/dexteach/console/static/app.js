@@ -91,11 +91,16 @@ function drawDetail() {
   const list = rows[current] || [];
   const mk = markersOf(list);
   drawChart($("c_norm"), {series: [{points: curve(list, "normalised_return"), label: "normalised return"}], markers: mk});
-  drawChart($("c_succ"), {series: [{points: curve(list, "success_rate"), label: "success rate", color: "#2e9d4f"}],
-    markers: mk, ylo: 0, yhi: 1});
   const hl = lastState && lastState.threshold !== null && lastState.threshold !== undefined
     ? [{y: lastState.threshold, label: `r_thre^${lastState.subtask}`}] : [];
-  drawChart($("c_ret"), {series: [{points: curve(list, "mean_episode_return"), label: "r̄"}], markers: mk, hlines: hl});
+  const onRate = lastState && lastState.measure === "subtask_done_rate";  // the threshold is a share of episodes
+  const succ = [{points: curve(list, "success_rate"), label: "success rate", color: "#2e9d4f"}];
+  if (list.some(r => typeof r.subtask_done_rate === "number")) {
+    succ.push({points: curve(list, "subtask_done_rate"), label: "first subtask completed", color: "#7a52c7"});
+  }
+  drawChart($("c_succ"), {series: succ, markers: mk, ylo: 0, yhi: 1, hlines: onRate ? hl : [], legend: succ.length > 1});
+  drawChart($("c_ret"), {series: [{points: curve(list, "mean_episode_return"), label: "r̄"}], markers: mk,
+    hlines: onRate ? [] : hl});
   const last = [...list].reverse().find(r => "env_steps" in r);
   if (last) {
     $("iteration").textContent = last.iteration;
@@ -187,8 +192,11 @@ function showState(s) {
     (s.subtask_since === null || s.subtask_since === undefined ? "" : `, since iteration ${s.subtask_since}`));
   add("r̄ (mean return, last N episodes)", s.r_bar === null ? "not yet: R_e does not hold N episodes" : text(s.r_bar));
   const lastSub = s.num_subtasks && s.subtask === s.num_subtasks - 1;
-  add("r_thre of this subtask", s.subtask === null ? "–" : lastSub ? "none: the last subtask runs to the iteration budget"
-    : text(s.threshold), s.threshold > 0 && s.r_bar !== null ? Math.max(0, Math.min(1, s.r_bar / s.threshold)) : null);
+  const rate = s.measure === "subtask_done_rate";
+  if (rate && !lastSub) add("episodes that completed the first subtask (last N)", s.value === null ? "not yet: R_e does not hold N episodes" : text(s.value));
+  add(rate ? "r_thre of this subtask (share of episodes)" : "r_thre of this subtask",
+    s.subtask === null ? "–" : lastSub ? "none: the last subtask runs to the iteration budget" : text(s.threshold),
+    s.threshold > 0 && s.value !== null && s.value !== undefined ? Math.max(0, Math.min(1, s.value / s.threshold)) : null);
   const su = s.stuck;
   if (su.enabled && s.method === "ibc-rl" && !su.logged) {
     add("stuck window R_u", "not logged by this run's trainer (an older dexteach)");
