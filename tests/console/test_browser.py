@@ -100,7 +100,9 @@ def test_watch_and_steer_a_toy_run(browser, toy_run, tmp_path):
     n = int(page.locator("#c_norm").get_attribute("data-points"))
     page.wait_for_function(f"Number(document.querySelector('#c_norm').dataset.points) > {n}", timeout=60_000)
     assert "ibc-rl" in page.locator("#runname").inner_text()
-    assert page.locator("#sched").inner_text().count("reach") == 1  # current subtask named
+    sched = page.locator("#sched").inner_text()  # the current subtask named once (the toy may have switched
+    named = [name for name in ("reach", "push") if name in sched]  # to push: it completes the reach by about 40)
+    assert len(named) == 1 and sched.count(named[0]) == 1
 
     # replay: the event shows on the page and lands in metrics.jsonl
     page.get_by_role("button", name="Replay demos").click()
