@@ -134,7 +134,7 @@ def test_add_demos_reads_through_the_given_loader(cfg_factory, tmp_path):
 def test_a_config_from_before_switch_on_keeps_the_return_switch(cfg_factory, tmp_path):
     import json
 
-    tr = Trainer(cfg_factory("ibc-rl", num_envs=4), ToyVecEnv(4), run_dir=tmp_path)
+    tr = Trainer(cfg_factory("ppo", num_envs=4), ToyVecEnv(4), run_dir=tmp_path)  # every config has the field
     tr.train(1)
     (tmp_path / "run.json").write_text('{"task": "toy", "demos": null, "replay_demos": null}')
     assert load_run(tmp_path)[0].curriculum.switch_on == "completion"  # written today: the default
