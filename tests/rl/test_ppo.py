@@ -162,3 +162,25 @@ def test_demo_term_adds_weight_times_eq17_mse_to_the_loss():
         assert float(bc_loss(policy, d_obs, d_act)) < mse0
     fill()
     assert "bc_aux" not in ppo.update(critic_only=True, demo=(d_obs, d_act, 1e3, 4))
+
+
+def test_bounds_loss_by_hand():
+    from dexteach.rl.ppo import bounds_loss
+
+    mu = torch.tensor([[1.5, -3.0, 0.2], [0.9, -1.0, 2.0]])
+    # per sample: 0.5^2 + 2^2 + 0 = 4.25 and 0 + 0 + 1 = 1; mean 2.625
+    assert bounds_loss(mu).item() == pytest.approx(2.625)
+
+
+def test_bounds_coef_pulls_means_back_into_the_box():
+    obs, drop = torch.randn(64, 3), {}
+    for coef in (0.0, 0.1):
+        ppo = _filled_ppo(PPOConfig(num_steps=4, bounds_coef=coef, schedule="fixed", learning_rate=1e-2))
+        with torch.no_grad():
+            ppo.policy.actor[-1].bias.fill_(3.0)  # every mean far beyond +1
+            before = ppo.policy.mean(obs).mean().item()
+        stats = ppo.update()
+        with torch.no_grad():
+            drop[coef] = before - ppo.policy.mean(obs).mean().item()
+        assert ("bounds" in stats) == (coef > 0)  # logged only when on
+    assert drop[0.1] > drop[0.0] + 0.05  # the same rollout and seed: the penalty pulls the means in

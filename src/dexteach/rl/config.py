@@ -90,6 +90,13 @@ class PPOConfig:
     """Upper bound of the adaptive learning rate."""
     normalize_advantages: bool = True
     """Normalise advantages over the whole batch (mean 0, std 1) before the epochs."""
+    bounds_coef: float = 0.0
+    """Weight of a penalty on the actor's mean beyond the env's action box [-1, 1]: per sample the sum over action
+    dims of max(|mu| - 1, 0)^2, averaged over the minibatch (the bounds loss of rl_games, IsaacGymEnvs' PPO).
+    0 (default; the thesis and Bi-DexHands have none): no penalty. Why it exists: the env clamps sampled actions,
+    so nothing pulls a mean back once it has drifted past the box; the final PPO policies of
+    docs/results/fig6-small-default/ had 54-74 % of their mean components beyond +-1
+    (`bench/action_saturation.py`). Logged as the ``bounds`` loss when on."""
 
     @property
     def squared_std(self) -> bool:
@@ -340,7 +347,8 @@ BOUNDS: dict[type, dict[str, Bound]] = {
     PPOConfig: {"gamma": OPEN_UNIT, "lam": OPEN_UNIT, "learning_rate": POSITIVE, "num_steps": AT_LEAST_1,
                 "num_minibatches": AT_LEAST_1, "num_epochs": AT_LEAST_1, "clip": POSITIVE, "value_coef": AT_LEAST_0,
                 "entropy_coef": AT_LEAST_0, "max_grad_norm": POSITIVE, "value_clip": POSITIVE,
-                "desired_kl": POSITIVE, "lr_factor": Bound(1), "lr_min": POSITIVE, "lr_max": POSITIVE},
+                "desired_kl": POSITIVE, "lr_factor": Bound(1), "lr_min": POSITIVE, "lr_max": POSITIVE,
+                "bounds_coef": AT_LEAST_0},
     BCConfig: {"epochs": AT_LEAST_0, "replay_epochs": AT_LEAST_0, "minibatch_size": AT_LEAST_1,
                "learning_rate": POSITIVE, "std_min": POSITIVE,
                "critic_warmup": Bound(0, 1_000_000), "aux_weight": AT_LEAST_0, "aux_decay": UNIT},

@@ -18,6 +18,11 @@ from dexteach.rl.config import PPOConfig
 from dexteach.rl.storage import RolloutStorage, compute_gae
 
 
+def bounds_loss(mu: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of sum_dims max(|mu| - 1, 0)^2: how far the actor's means lie beyond [-1, 1]."""
+    return (mu.abs() - 1.0).clamp_min(0.0).pow(2).sum(dim=-1).mean()
+
+
 def ppo_loss(
     log_probs: torch.Tensor,
     old_log_probs: torch.Tensor,
@@ -150,6 +155,9 @@ class PPO:
                     cfg.entropy_coef,
                     cfg.value_clip,
                 )
+                if cfg.bounds_coef > 0 and not critic_only:
+                    parts["bounds"] = bounds_loss(mu)
+                    loss = loss + cfg.bounds_coef * parts["bounds"]
                 if critic_only:
                     loss = cfg.value_coef * parts["value"]
                 elif demo is not None:
