@@ -129,3 +129,11 @@ def test_physics_reference_small_is_the_figures_ppo_arm_under_the_candidate_phys
         extra = {"scissors_geometry": "reference", "hand_start": "reference"} if t.task == "open_scissors" else {}
         assert t.env == {"physics": "reference", **extra} and "reward" not in t.env
         assert build_config(TASKS[t.task].config_type, t.env).base_wrench_gain == pytest.approx(1 / 6)
+
+
+def test_fig6_bounds_is_fig6_with_the_bounds_loss_only():
+    base, bounds = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / "fig6-bounds.toml")
+    assert [t.key for t in bounds.trials] == [t.key for t in base.trials]
+    assert all(t.cfg == {**b.cfg, "ppo.bounds_coef": 0.01} for t, b in zip(bounds.trials, base.trials, strict=True))
+    assert [(t.iterations, t.num_envs, t.demos) for t in bounds.trials] == [
+        (t.iterations, t.num_envs, t.demos) for t in base.trials]
