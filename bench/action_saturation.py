@@ -16,6 +16,7 @@ from pathlib import Path
 
 import torch
 
+from dexteach.errors import DexteachError
 from dexteach.rl.run import load_policy, load_run
 from dexteach.tasks import make_vec
 
@@ -47,7 +48,10 @@ def main() -> None:
     print("| run | method | iteration | share of mean components beyond +-1 | mean abs(mean action) |")
     print("|---|---|---|---|---|")
     for run_dir in args.runs:
-        r = saturation(run_dir, args.envs, args.steps, args.seed)
+        try:
+            r = saturation(run_dir, args.envs, args.steps, args.seed)
+        except DexteachError as exc:  # not a run dir, no checkpoint, a corrupt file: one line, exit 1
+            sys.exit(f"action_saturation: {exc}")
         print(f"| {r['run']} | {r['method']} | {r['iteration']} | {r['share_beyond_1']:.3f} | "
               f"{r['mean_abs_mean']:.2f} |", flush=True)
         print(json.dumps(r), file=sys.stderr)
