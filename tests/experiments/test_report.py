@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from dexteach.cli import main
-from dexteach.experiments.report import final_value, first_reach, late_gain, start_value
+from dexteach.experiments.report import final_value, first_reach, head_start, late_gain, peak_value, start_value
 
 CURVES = {  # group -> seed -> normalised return per iteration (budget 20)
     "ibc-rl": {0: [0.1] * 4 + [0.5] * 4 + [0.9] * 12, 1: [None] + [0.1] * 5 + [0.5] * 4 + [0.7] * 10},
@@ -29,7 +29,7 @@ def write_experiment(root, task="open_scissors"):
             trials.append({"task": task, "group": group, "seed": seed, "iterations": 20})
     (root / "experiment.json").write_text(json.dumps({
         "name": "hand", "title": "hand-made", "figure": "", "preset": "small", "tasks": [task],
-        "groups": {"ppo": "ppo", "ibc-rl": "ibc-rl"}, "trials": trials}))
+        "groups": {g: g for g in ("ppo", "warm-start", "ibc-rl") if g in CURVES}, "trials": trials}))
 
 
 def test_final_and_first_reach_by_hand():
@@ -53,6 +53,56 @@ def test_late_gain_by_hand():
     # an oscillating curve with no trend does not read as rising: both quarters average 0.15
     assert abs(late_gain(np.array([0.1, 0.2] * 20))) < 1e-12
     assert np.isnan(late_gain(np.array([0.2] * 15 + [np.nan] * 5)))  # nothing logged in the last quarter
+
+
+def test_peak_and_head_start_by_hand():
+    # budget 40: windows of 2 logged values; best window (0.8 + 0.7) / 2
+    v = np.array([np.nan] + [0.1] * 9 + [0.6, 0.8, 0.7] + [0.3] * 27)
+    assert abs(peak_value(v) - 0.75) < 1e-12 and abs(final_value(v) - 0.3) < 1e-12
+    assert abs(head_start(v) - (0.1 * 9 + 0.6 + 0.8 + 0.7 + 0.3 * 8) / 20) < 1e-12  # first 20 logged, its 2-21
+    assert abs(peak_value(np.array([0.2, 0.4])) - 0.4) < 1e-12  # budget 2: a window of one
+    assert abs(head_start(np.array([np.nan, 0.2, 0.4])) - 0.3) < 1e-12  # fewer than 20 logged: those
+    assert np.isnan(peak_value(np.full(5, np.nan))) and np.isnan(head_start(np.full(5, np.nan)))
+    assert peak_value(np.arange(40) / 39.0) == final_value(np.arange(40) / 39.0)  # a rising curve peaks at its end
+
+
+def test_curves_that_fall_back_are_flagged_and_read_at_the_peak(tmp_path):
+    saved = {g: dict(c) for g, c in CURVES.items()}
+    # budget 20 (windows of one): both climb and fall back; ppo passes 80 % of the best final (0.45) first
+    CURVES["ibc-rl"] = {0: [0.1] * 4 + [0.9] * 4 + [0.4] * 12, 1: [0.1] * 6 + [0.9] * 4 + [0.4] * 10}
+    CURVES["ppo"] = {0: [0.1] * 2 + [0.5] * 8 + [0.8] * 5 + [0.45] * 5,
+                     1: [0.1] * 2 + [0.5] * 10 + [0.8] * 3 + [0.45] * 5}
+    try:
+        write_experiment(tmp_path)
+        assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    finally:
+        CURVES.clear()
+        CURVES.update(saved)
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Best final normalised return: 0.450." in md and "Best peak normalised return: 0.900." in md
+    # 80 % of 0.45 = 0.36: ibc-rl at 5 / 7, ppo at 3 / 3; 80 % of 0.9 = 0.72: ibc-rl 5 / 7, ppo 11 / 13
+    assert "| 0.900 ± 0.000 | 6 ± 1 (2/2) |" in md and "| 0.800 ± 0.000 | 12 ± 1 (2/2) |" in md
+    assert "ratio 2.00: differs" in md
+    assert "Falling back after the peak: ppo (-0.350), ibc-rl (-0.500)" in md
+    assert ("to 80 % of the best peak (0.900): ibc-rl 6, ppo 12: ratio 0.50: agrees (IBC-RL clearly faster).") in md
+
+
+def test_the_head_start_bar_by_hand(tmp_path):
+    # best final 0.8 (ibc-rl); ppo's first 20: (0.325 + 0.2) / 2 = 0.2625; bar 0.2625 + (0.8 - 0.2625) / 4
+    for level, verdict in ((0.3, "not met"), (0.5, "met")):
+        CURVES["warm-start"] = {0: [level] * 20, 1: [level] * 20}
+        try:
+            write_experiment(tmp_path / verdict)
+            assert main(["experiment", "report", str(tmp_path / verdict), "--out", str(tmp_path / verdict / "r")]) == 0
+        finally:
+            del CURVES["warm-start"]
+        md = (tmp_path / verdict / "r" / "report.md").read_text()
+        assert (f"Head start (issue 21): warm-start's mean over its first 20 logged iterations {level:.3f}, PPO's "
+                f"0.263; the bar, a quarter of the way from PPO's to the best final (0.800), is 0.397: "
+                f"{verdict}.") in md
+    write_experiment(tmp_path / "none")
+    assert main(["experiment", "report", str(tmp_path / "none"), "--out", str(tmp_path / "none" / "r")]) == 0
+    assert "Head start" not in (tmp_path / "none" / "r" / "report.md").read_text()  # no warm-start group
 
 
 def test_report_table_against_hand_computed_numbers(tmp_path, capsys):

@@ -15,6 +15,14 @@ windows, so that an oscillating curve does not read as rising); a group whose me
 the best final is listed as still rising. When no group's mean final is at least 0.05 above its mean *start* (the
 first 5 % of its logged values), nothing learned within the budget: the 50 % / 80 % levels are then crossed by
 noise, and the verdict says it cannot be checked instead of reading them.
+
+Curves that climb and then fall back (the small preset's open_scissors, 2026-12-24) make the best final a poor
+level: 80 % of it is crossed on the way up. So the report also gives each seed's *peak* (its best window of the
+final value's width) and the iterations to 80 % of the *best peak* (the highest group mean of the peaks); a
+group whose mean peak is at least 10 % of the best peak above its mean final is listed as falling back, and the
+"faster" verdict then reads the peak level too. The *head start* (issue 21's measure) is the mean over a seed's
+first 20 logged values; with a warm-start and a PPO group the report checks issue 21's bar: warm-start's mean
+head start at least a quarter of the way from PPO's to the best final.
 """
 
 from __future__ import annotations
@@ -37,6 +45,9 @@ FINAL_SHARE = 0.05
 LATE_SHARE = 0.25
 RISING_SHARE = 0.10
 LEARNED_MIN = 0.05
+FALL_SHARE = 0.10
+HEAD_ITERS = 20
+HEAD_BAR = 0.25
 
 # The thesis's statements about Figs. 5-8 (Sec. V.C), compared with what the runs show.
 CLAIMS = {
@@ -100,6 +111,21 @@ def _end_width(values: np.ndarray) -> int:
     return max(1, round(FINAL_SHARE * len(values)))
 
 
+def peak_value(values: np.ndarray) -> float:
+    """The best mean over a window of consecutive logged values as wide as the final value's; NaN when none."""
+    have = values[~np.isnan(values)]
+    if not len(have):
+        return math.nan
+    w = min(_end_width(values), len(have))
+    return float(np.convolve(have, np.ones(w) / w, mode="valid").max())
+
+
+def head_start(values: np.ndarray) -> float:
+    """Mean of the first HEAD_ITERS logged values (issue 21's head-start measure); NaN when nothing was logged."""
+    have = values[~np.isnan(values)][:HEAD_ITERS]
+    return float(have.mean()) if len(have) else math.nan
+
+
 def late_gain(values: np.ndarray) -> float:
     """Mean of the last quarter of the budget minus the mean of the quarter before (NaN when either is empty)."""
     q = max(1, round(LATE_SHARE * len(values)))
@@ -147,6 +173,14 @@ class GroupStats:
     reach: dict[float, list[int | None]]
     unfinished: int = 0
     """Trials of the group that have not reached their budget: left out of every number (never mixed in)."""
+    peaks: list[float] = field(default_factory=list)
+    peak_reach: list[int | None] = field(default_factory=list)
+    """Per seed, the first iteration at 80 % of the best peak (None: not reached)."""
+
+    @property
+    def fall(self) -> float:
+        """Mean peak minus mean final: how far the group fell back after its peak (NaN without data)."""
+        return nanmean(self.peaks) - nanmean(self.finals)
 
     def mean_reach(self, level: float) -> float | None:
         """Mean iterations to `level` when every seed reached it, else None."""
@@ -168,13 +202,44 @@ def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float
                 c = read_curve(run_dir, t["iterations"])
                 if c is not None:
                     curves.append(c)
-        groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}, unfinished))
-    means = [m for m in (nanmean(g.finals) for g in groups) if not math.isnan(m)]
-    best = float(max(means)) if means else math.nan
+        groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}, unfinished,
+                                 [peak_value(c.values) for c in curves]))
+    best, top = best_of(groups, "finals"), best_of(groups, "peaks")
     for g in groups:
         g.reach = {lv: [first_reach(c.values, lv * best) if not math.isnan(best) else None for c in g.curves]
                    for lv in LEVELS}
+        g.peak_reach = [first_reach(c.values, 0.8 * top) if not math.isnan(top) else None for c in g.curves]
     return groups, best
+
+
+def best_of(groups: list[GroupStats], attr: str) -> float:
+    """The highest group mean of `attr` ("finals" or "peaks"); NaN when no group has data."""
+    means = [m for m in (nanmean(getattr(g, attr)) for g in groups) if not math.isnan(m)]
+    return float(max(means)) if means else math.nan
+
+
+def falling(groups: list[GroupStats]) -> list[GroupStats]:
+    """The groups whose mean peak is at least FALL_SHARE of the best peak above their mean final."""
+    top = best_of(groups, "peaks")
+    return [g for g in groups if g.curves and g.fall >= FALL_SHARE * top]
+
+
+def _mean_peak_reach(g: GroupStats) -> float | None:
+    its = g.peak_reach
+    return float(np.mean(its)) if its and all(i is not None for i in its) else None
+
+
+def head_start_note(groups: list[GroupStats], best: float) -> str | None:
+    """Issue 21's head-start bar, read when the task has a warm-start and a PPO group with data; else None."""
+    by = {g.name: g for g in groups if g.curves}
+    if "warm-start" not in by or "ppo" not in by or math.isnan(best):
+        return None
+    ws, ppo = (nanmean([head_start(c.values) for c in by[n].curves]) for n in ("warm-start", "ppo"))
+    bar = ppo + HEAD_BAR * (best - ppo)
+    verdict = "met" if ws >= bar else "not met"
+    return (f"Head start (issue 21): warm-start's mean over its first {HEAD_ITERS} logged iterations {ws:.3f}, "
+            f"PPO's {ppo:.3f}; the bar, a quarter of the way from PPO's to the best final ({best:.3f}), is "
+            f"{bar:.3f}: {verdict}.")
 
 
 def plot(out_png: Path, title: str, panels: dict[str, list[GroupStats]]) -> Path:
@@ -259,6 +324,18 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
         else:
             verdict = (f"early ratio (50 %) {i50 / p50:.2f}: " + (
                 "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
+    if kind == "faster" and (fell := falling(groups)) and not nothing_learned(groups):
+        top = best_of(groups, "peaks")
+        ip, pp = _mean_peak_reach(ibc), _mean_peak_reach(ppo)
+        names = ", ".join(f"{g.label} ({g.fall:.3f})" for g in fell)
+        if ip is None or pp is None:
+            peak = "cannot be checked: not every seed of both methods reached it."
+        else:
+            peak = f"ratio {ip / pp:.2f}: " + ("agrees (IBC-RL clearly faster)." if ip / pp <= 0.75 else
+                                               "differs: IBC-RL is not clearly faster here.")
+        verdict += (f" Some curves fall back after their peak ({names}: mean peak minus mean final), so 80 % of "
+                    f"the best final is crossed on the way up; to 80 % of the best peak ({top:.3f}): ibc-rl "
+                    f"{_it(ip)}, ppo {_it(pp)}: {peak}")
     verdict = nothing_learned(groups) or verdict
     fewest = min(len(ibc.curves), len(ppo.curves))
     if fewest < 3:  # the rule reads means; with one or two seeds it says nothing about the spread
@@ -365,7 +442,10 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
               "[0, 1] (the task's reward range), mean ± std over seeds. Iterations to 50 % / 80 % of the best "
               "final normalised return: mean ± std over the seeds that reached it (reached/total); "
               "\"not reached\" is never extrapolated. Late gain: the mean of the last quarter of the budget "
-              "minus the mean of the quarter before, i.e. how much the curve still rose at the end. Numbers from "
+              "minus the mean of the quarter before, i.e. how much the curve still rose at the end. "
+              f"First {HEAD_ITERS}: the mean over a seed's first {HEAD_ITERS} logged iterations (the head start). "
+              "Peak: a seed's best window of the final value's width (5 % of the budget); the best peak is the "
+              "highest group mean of those. Numbers from "
               f"each trial's {rundir.METRICS}.", "",
               f"![{exp['name']}]({png.name})", ""]
     notes = []
@@ -374,7 +454,8 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
         lines += [f"## {task}", "", f"Best final normalised return: {bests[task]:.3f}." if not math.isnan(bests[task])
                   else "No data yet.", "",
                   f"| group | seeds | final norm. return | its to 50 % | its to 80 % | ratio to {ref.label} (80 %) "
-                  "| final success | late gain |", "|---|---|---|---|---|---|---|---|"]
+                  f"| final success | late gain | first {HEAD_ITERS} | peak | its to 80 % of best peak |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         left, rising = sum(g.unfinished for g in groups), []
         if left:
             lines[-2:-2] = [f"{left} unfinished trial(s) left out of every number below.", ""]
@@ -384,10 +465,20 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
             succ = _mean_std([c.success for c in g.curves])
             gains = [late_gain(c.values) for c in g.curves]
             lines.append(f"| {g.label} | {len(g.curves)} | {_mean_std(g.finals)} | {_reach_cell(g.reach[0.5])} | "
-                         f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} | {_mean_std(gains, signed=True)} |")
+                         f"{_reach_cell(g.reach[0.8])} | {ratio} | {succ} | {_mean_std(gains, signed=True)} | "
+                         f"{_mean_std([head_start(c.values) for c in g.curves])} | {_mean_std(g.peaks)} | "
+                         f"{_reach_cell(g.peak_reach)} |")
             if (gain := nanmean(gains)) >= RISING_SHARE * bests[task]:
                 rising.append(f"{g.label} (+{gain:.3f})")
         lines.append("")
+        top = best_of(groups, "peaks")
+        if not math.isnan(top):
+            lines += [f"Best peak normalised return: {top:.3f}.", ""]
+        if fell := falling(groups):
+            lines += [f"Falling back after the peak: {', '.join(f'{g.label} (-{g.fall:.3f})' for g in fell)}: the "
+                      f"mean peak is at least {FALL_SHARE * 100:.0f} % of the best peak above the mean final.", ""]
+        if head := head_start_note(groups, bests[task]):
+            lines += [head, ""]
         if rising:
             lines += [f"Still rising at the budget: {', '.join(rising)}: the mean late gain is at least "
                       f"{RISING_SHARE * 100:.0f} % of the best final, so a larger budget may move these numbers.", ""]
