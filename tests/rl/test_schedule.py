@@ -83,6 +83,26 @@ def _trainer(cfg_factory, **curriculum):
     return Trainer(cfg, env, demos=_hand_demos())
 
 
+@pytest.mark.parametrize("ceiling, subtask, replayed", [
+    ("demos", 1, [17.0]),  # r_h^1 = 18.75: the detection at r_bar 19 is skipped, the one at 17 replays
+    ("demos", 0, [19.0, 17.0]),  # r_h^0 = 20: both below it
+    ("none", 1, [19.0, 17.0]),  # eq 18-19 as printed
+])
+def test_the_demos_ceiling_skips_replays_at_or_above_the_demos(cfg_factory, ceiling, subtask, replayed):
+    tr = _trainer(cfg_factory)
+    tr.subtask = subtask
+    plugin, got = StuckReplay(StuckConfig(window=3, ceiling=ceiling)), []
+    tr.replay = lambda reason: got.append(r)
+    assert plugin.ceiling(tr) == (None if ceiling == "none" else pytest.approx([20.0, 18.75][subtask]))
+    for r in [20.0, 19.0, 19.0, 18.0, 17.0, 17.0]:  # stuck at the 3rd value (r_bar 19) and the 6th (17)
+        plugin.after_iteration(tr, {"r_bar": r})
+    assert got == replayed
+    stuck = [e for e in tr.events if e["event"] == "stuck"]
+    assert len(stuck) == 2 and [e.get("replay", True) for e in stuck] == [r in replayed for r in (19.0, 17.0)]
+    if len(replayed) == 1:
+        assert "r_bar 19 is at or above the demos' 18.75: no replay (stuck.ceiling=demos)" in stuck[0]["reason"]
+
+
 def test_threshold_from_demos_is_weight_times_human_return(cfg_factory):
     tr = _trainer(cfg_factory, weight=(0.5,), switch_on="return")
     cur = tr.plugins[0]

@@ -207,6 +207,12 @@ class StuckConfig:
     """Ablation (Fig. 12): also replay right after these iterations (also for warm-start); () = only when stuck."""
     replay_scope: Literal["subtask", "whole"] = "subtask"
     """Ablation (Fig. 12): a replay clones D_m^i of the current subtask ('subtask', the thesis) or all of D_m."""
+    ceiling: Literal["none", "demos"] = "none"
+    """When a stuck detection replays. 'none': eq 18-19 as printed, whenever r_bar has not increased for M
+    iterations. 'demos': only while r_bar is below r_h^i, the replay demos' own return rate through the current
+    subtask scaled to an episode (`dexteach.rl.demos.human_return`, the units of r_bar); a learner at or above
+    its demos is not in a local minimum the demos can get it out of, and the replay would pull it back to them
+    (the detection is still logged, with the reason it did not replay)."""
 
 
 @dataclass

@@ -23,7 +23,8 @@ the demos' share (`dexteach.rl.demos.human_completion`), checked once R_e is ful
 Stuck (eq 19): R_u holds the last M values of r_bar, one per iteration once R_e is full. When R_u is full and
 its oldest entry is its maximum (r_bar_max = r_bar_1: no increase within M iterations), the learner is stuck:
 BC on D_m^i for n'_e epochs, then R_u is cleared so the next check needs M fresh iterations. R_u is also
-cleared at every subtask change.
+cleared at every subtask change. With ``StuckConfig.ceiling="demos"`` a detection replays only while r_bar is
+below the replay demos' r_h^i (`human_return`): one at or above it is logged and skipped.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
+from dexteach.errors import DexteachError
 from dexteach.rl.config import CurriculumConfig, StuckConfig
 from dexteach.rl.demos import human_completion, human_return
 
@@ -125,8 +127,31 @@ class StuckReplay(_Base):
             return False
         oldest = self.history[0]
         self.history.clear()
-        trainer.log_event("stuck", f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations")
+        reason = f"r_bar has not exceeded {oldest:.4g} in {self.cfg.window} iterations"
+        ceiling = self.ceiling(trainer)
+        if ceiling is not None and r_bar >= ceiling:
+            trainer.log_event("stuck", f"{reason}; r_bar {r_bar:.4g} is at or above the demos' {ceiling:.4g}: "
+                              "no replay (stuck.ceiling=demos)", replay=False)
+            return False
+        trainer.log_event("stuck", reason)
         return True
+
+    def ceiling(self, trainer: Trainer) -> float | None:
+        """r_h^i of the replay demos for the current subtask when ``ceiling='demos'``; None: replay whenever stuck.
+
+        None too where the demos have no steps up to the subtask (the replay then reports the missing demos).
+        """
+        if self.cfg.ceiling != "demos":
+            return None
+        source = trainer.replay_demos if trainer.replay_demos is not None else trainer.demos
+        last = len(trainer.env.subtasks) - 1
+        subtask = last if trainer.subtask is None else trainer.subtask
+        if source is None or source.num_episodes == 0:
+            return None
+        try:
+            return human_return(source, subtask, trainer.env.max_episode_steps)
+        except DexteachError:
+            return None
 
     def logged(self) -> dict[str, Any]:
         """R_u's state for the metrics line (``r_u``), so readers (the console) need not replay eq 19.
