@@ -212,7 +212,9 @@ class StuckConfig:
     iterations. 'demos': only while r_bar is below r_h^i, the replay demos' own return rate through the current
     subtask scaled to an episode (`dexteach.rl.demos.human_return`, the units of r_bar); a learner at or above
     its demos is not in a local minimum the demos can get it out of, and the replay would pull it back to them
-    (the detection is still logged, with the reason it did not replay)."""
+    (the detection is still logged, with the reason it did not replay). Measured on Fig. 6 (open_scissors,
+    small, 5 seeds, docs/results/bounds/README.md): final 0.401 +- 0.074 against 0.398 +- 0.055; one seed kept
+    its plateau, three fell without a replay near. Hence the thesis's 'none'."""
 
 
 @dataclass
