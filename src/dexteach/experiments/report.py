@@ -184,8 +184,7 @@ class GroupStats:
 
     def mean_reach(self, level: float) -> float | None:
         """Mean iterations to `level` when every seed reached it, else None."""
-        its = self.reach[level]
-        return float(np.mean(its)) if its and all(i is not None for i in its) else None
+        return _mean_if_all(self.reach[level])
 
 
 def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float]:
@@ -224,8 +223,8 @@ def falling(groups: list[GroupStats]) -> list[GroupStats]:
     return [g for g in groups if g.curves and g.fall >= FALL_SHARE * top]
 
 
-def _mean_peak_reach(g: GroupStats) -> float | None:
-    its = g.peak_reach
+def _mean_if_all(its: list[int | None]) -> float | None:
+    """Mean of the iterations when every seed has one, else None."""
     return float(np.mean(its)) if its and all(i is not None for i in its) else None
 
 
@@ -326,7 +325,7 @@ def compare(task: str, groups: list[GroupStats], best: float) -> str | None:
                 "agrees (little early gain)." if i50 / p50 >= 0.75 else "differs: IBC-RL gains early here."))
     if kind == "faster" and (fell := falling(groups)) and not nothing_learned(groups):
         top = best_of(groups, "peaks")
-        ip, pp = _mean_peak_reach(ibc), _mean_peak_reach(ppo)
+        ip, pp = _mean_if_all(ibc.peak_reach), _mean_if_all(ppo.peak_reach)
         names = ", ".join(f"{g.label} ({g.fall:.3f})" for g in fell)
         if ip is None or pp is None:
             peak = "cannot be checked: not every seed of both methods reached it."
