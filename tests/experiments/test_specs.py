@@ -131,9 +131,12 @@ def test_physics_reference_small_is_the_figures_ppo_arm_under_the_candidate_phys
         assert build_config(TASKS[t.task].config_type, t.env).base_wrench_gain == pytest.approx(1 / 6)
 
 
-def test_fig6_bounds_is_fig6_with_the_bounds_loss_only():
-    base, bounds = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / "fig6-bounds.toml")
+@pytest.mark.parametrize(("name", "key", "value"), [("fig6-bounds", "ppo.bounds_coef", 0.01),
+                                                    ("fig6-kl", "ppo.target_kl", 0.05),
+                                                    ("fig6-ceiling", "stuck.ceiling", "demos")])
+def test_fig6_variants_are_fig6_with_one_override(name, key, value):
+    base, bounds = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / f"{name}.toml")
     assert [t.key for t in bounds.trials] == [t.key for t in base.trials]
-    assert all(t.cfg == {**b.cfg, "ppo.bounds_coef": 0.01} for t, b in zip(bounds.trials, base.trials, strict=True))
+    assert all(t.cfg == {**b.cfg, key: value} for t, b in zip(bounds.trials, base.trials, strict=True))
     assert [(t.iterations, t.num_envs, t.demos) for t in bounds.trials] == [
         (t.iterations, t.num_envs, t.demos) for t in base.trials]

@@ -184,3 +184,35 @@ def test_bounds_coef_pulls_means_back_into_the_box():
             drop[coef] = before - ppo.policy.mean(obs).mean().item()
         assert ("bounds" in stats) == (coef > 0)  # logged only when on
     assert drop[0.1] > drop[0.0] + 0.05  # the same rollout and seed: the penalty pulls the means in
+
+
+def test_target_kl_stops_the_update_at_the_first_step_past_it(monkeypatch):
+    import dexteach.rl.ppo as ppo_module
+
+    seen: list[float] = []
+    real_kl = ppo_module.gaussian_kl
+
+    def recording_kl(*args):
+        kl = real_kl(*args)
+        seen.append(float(kl))
+        return kl
+
+    monkeypatch.setattr(ppo_module, "gaussian_kl", recording_kl)
+    cfg = PPOConfig(num_steps=4, schedule="fixed", learning_rate=1e-2, num_epochs=5, num_minibatches=4)
+    torch.manual_seed(5)
+    full = _filled_ppo(cfg).update()
+    kls = list(seen)
+    assert "steps" not in full and len(kls) == 20  # off: every step taken, nothing logged
+    # a bar that the first steps pass under: the update must stop right before the first pre-step KL above it
+    target = max(kls[:3]) * 1.0001
+    expected = next(j for j, v in enumerate(kls) if v > target)
+    assert 3 <= expected < 20
+    seen.clear()
+    torch.manual_seed(5)
+    cut = _filled_ppo(PPOConfig(**{**cfg.__dict__, "target_kl": target})).update()
+    assert cut["steps"] == expected and seen[:expected] == pytest.approx(kls[:expected])
+    assert len(seen) == expected + 1  # the KL past the bar is measured, its step is not taken
+    # a critic-only update (the critic warm-up) never stops early, even under a bar every KL is above
+    seen.clear()
+    assert "steps" not in _filled_ppo(PPOConfig(**{**cfg.__dict__, "target_kl": -1.0})).update(critic_only=True)
+    assert len(seen) == 20

@@ -88,6 +88,13 @@ class PPOConfig:
     """Lower bound of the adaptive learning rate."""
     lr_max: float = 1e-2
     """Upper bound of the adaptive learning rate."""
+    target_kl: float | None = None
+    """Early stop of an update: once the KL from the rollout's policy, measured before a minibatch's step, exceeds
+    target_kl, that step and the update's remaining ones are skipped (the ``target_kl`` of Stable-Baselines3 and
+    OpenAI Spinning Up; they compare against 1.5 x target_kl, we against target_kl itself). None (default; the
+    thesis and Bi-DexHands have none): every update takes its num_epochs x num_minibatches steps. Logged as the
+    ``steps`` taken per update when set. Why it exists: under the small preset every curve peaks and falls back
+    while the per-update KL rises from 0.02-0.04 to 0.10-0.16 (docs/results/fig6-small-default, PPO)."""
     normalize_advantages: bool = True
     """Normalise advantages over the whole batch (mean 0, std 1) before the epochs."""
     bounds_coef: float = 0.0
@@ -356,7 +363,7 @@ BOUNDS: dict[type, dict[str, Bound]] = {
                 "num_minibatches": AT_LEAST_1, "num_epochs": AT_LEAST_1, "clip": POSITIVE, "value_coef": AT_LEAST_0,
                 "entropy_coef": AT_LEAST_0, "max_grad_norm": POSITIVE, "value_clip": POSITIVE,
                 "desired_kl": POSITIVE, "lr_factor": Bound(1), "lr_min": POSITIVE, "lr_max": POSITIVE,
-                "bounds_coef": AT_LEAST_0},
+                "target_kl": POSITIVE, "bounds_coef": AT_LEAST_0},
     BCConfig: {"epochs": AT_LEAST_0, "replay_epochs": AT_LEAST_0, "minibatch_size": AT_LEAST_1,
                "learning_rate": POSITIVE, "std_min": POSITIVE,
                "critic_warmup": Bound(0, 1_000_000), "aux_weight": AT_LEAST_0, "aux_decay": UNIT},

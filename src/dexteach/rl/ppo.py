@@ -133,13 +133,15 @@ class PPO:
         if cfg.normalize_advantages:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         sums: dict[str, float] = {"surrogate": 0.0, "value": 0.0, "entropy": 0.0, "kl": 0.0}
-        n = 0
+        n, early_stop = 0, cfg.target_kl is not None and not critic_only
         for _ in range(cfg.num_epochs):
             for idx in s.minibatch_indices(cfg.num_minibatches, cfg.shuffle):
                 logp, ent, values, mu = self.policy.evaluate(obs[idx], actions[idx])
                 kl_std = self.policy.kl_std().expand_as(mu)
                 with torch.no_grad():
                     kl = gaussian_kl(old_mu[idx], old_kl_std[idx], mu, kl_std).item()
+                if early_stop and kl > cfg.target_kl:
+                    break
                 if cfg.schedule == "adaptive" and not critic_only:
                     self._adapt_lr(kl)
                 loss, parts = ppo_loss(
@@ -173,8 +175,13 @@ class PPO:
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
                 sums["kl"] += kl
                 n += 1
+            else:
+                continue
+            break  # the KL early stop ends every epoch
         s.clear()
         out = {k: v / max(n, 1) for k, v in sums.items()}
+        if early_stop:
+            out["steps"] = float(n)
         out["learning_rate"] = self.learning_rate
         out["std"] = float(self.policy.std().detach().mean())
         return out
