@@ -135,8 +135,8 @@ def test_physics_reference_small_is_the_figures_ppo_arm_under_the_candidate_phys
                                                     ("fig6-kl", "ppo.target_kl", 0.05),
                                                     ("fig6-ceiling", "stuck.ceiling", "demos")])
 def test_fig6_variants_are_fig6_with_one_override(name, key, value):
-    base, bounds = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / f"{name}.toml")
-    assert [t.key for t in bounds.trials] == [t.key for t in base.trials]
-    assert all(t.cfg == {**b.cfg, key: value} for t, b in zip(bounds.trials, base.trials, strict=True))
-    assert [(t.iterations, t.num_envs, t.demos) for t in bounds.trials] == [
+    base, variant = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / f"{name}.toml")
+    assert [t.key for t in variant.trials] == [t.key for t in base.trials]
+    assert all(t.cfg == {**b.cfg, key: value} for t, b in zip(variant.trials, base.trials, strict=True))
+    assert [(t.iterations, t.num_envs, t.demos) for t in variant.trials] == [
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
