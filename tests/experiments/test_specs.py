@@ -133,6 +133,7 @@ def test_physics_reference_small_is_the_figures_ppo_arm_under_the_candidate_phys
 
 @pytest.mark.parametrize(("name", "key", "value"), [("fig6-bounds", "ppo.bounds_coef", 0.01),
                                                     ("fig6-kl", "ppo.target_kl", 0.05),
+                                                    ("fig6-linear", "ppo.schedule", "linear"),
                                                     ("fig6-ceiling", "stuck.ceiling", "demos")])
 def test_fig6_variants_are_fig6_with_one_override(name, key, value):
     base, variant = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / f"{name}.toml")

@@ -220,3 +220,16 @@ def test_demo_term_decays_from_each_bc_phase_and_survives_a_resume(cfg_factory, 
 def test_no_demo_term_by_default(cfg_factory):
     tr = Trainer(cfg_factory("warm-start", num_envs=4), ToyVecEnv(4, max_episode_steps=8), demos=toy_demos(3))
     assert "bc_aux" not in tr.iterate()["losses"] and tr._aux_data is None
+
+
+def test_linear_schedule_anneals_the_learning_rate_over_the_budget(cfg_factory):
+    cfg = cfg_factory("ppo", num_envs=4)
+    cfg.iterations, cfg.ppo.schedule, cfg.ppo.learning_rate, cfg.ppo.lr_min = 4, "linear", 1e-3, 3e-4
+    tr = Trainer(cfg, ToyVecEnv(4))
+    lrs = [tr.iterate()["losses"]["learning_rate"] for _ in range(4)]
+    # 1e-3 x (1 - k/4) for k = 0..3, floored at lr_min: 1e-3, 7.5e-4, 5e-4, 3e-4 (2.5e-4 < lr_min)
+    assert lrs == pytest.approx([1e-3, 7.5e-4, 5e-4, 3e-4])
+    assert tr.ppo.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4)
+    cfg.ppo.schedule = "fixed"
+    fixed = Trainer(cfg, ToyVecEnv(4))
+    assert [fixed.iterate()["losses"]["learning_rate"] for _ in range(2)] == pytest.approx([1e-3, 1e-3])

@@ -77,9 +77,11 @@ class PPOConfig:
     """Global gradient-norm clip over actor, critic and log-std."""
     value_clip: float | None = None
     """Clip range of the value prediction around the old value; None disables value clipping (reference)."""
-    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    schedule: Literal["adaptive", "fixed", "linear"] = "adaptive"
     """'adaptive': per minibatch, lr /= lr_factor if KL > 2 desired_kl, lr *= lr_factor if KL < desired_kl
-/ 2."""
+/ 2. 'fixed': learning_rate throughout. 'linear': before each update, learning_rate x (1 - iteration /
+iterations), at least lr_min: the annealing of CleanRL's and Stable-Baselines3's PPO (neither the thesis nor
+Bi-DexHands anneals); the horizon is the run's `iterations`, so a run continued to a longer budget re-reads it."""
     desired_kl: float = 0.016
     """Target KL of the adaptive learning-rate schedule."""
     lr_factor: float = 1.5

@@ -186,6 +186,14 @@ class PPO:
         out["std"] = float(self.policy.std().detach().mean())
         return out
 
+    def anneal(self, progress: float) -> None:
+        """Under schedule='linear', set the learning rate for a run `progress` (0..1) of the way to its budget."""
+        if self.cfg.schedule != "linear":
+            return
+        self.learning_rate = max(self.cfg.lr_min, self.cfg.learning_rate * (1.0 - progress))
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
     def _adapt_lr(self, kl: float) -> None:
         cfg = self.cfg
         if kl > 2.0 * cfg.desired_kl:

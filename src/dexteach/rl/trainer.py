@@ -397,6 +397,7 @@ class Trainer:
         roll = self._rollout()
         critic_only = self.critic_warmup_left > 0
         demo = self._demo_term(critic_only)
+        self.ppo.anneal(self.iteration / self.cfg.iterations)
         losses = self.ppo.update(critic_only=critic_only, demo=demo)
         if demo is not None:
             losses["bc_aux_weight"] = demo[2]
