@@ -96,7 +96,8 @@ Bi-DexHands anneals); the horizon is the run's `iterations`, so a run continued 
     OpenAI Spinning Up; they compare against 1.5 x target_kl, we against target_kl itself). None (default; the
     thesis and Bi-DexHands have none): every update takes its num_epochs x num_minibatches steps. Logged as the
     ``steps`` taken per update when set. Why it exists: under the small preset every curve peaks and falls back
-    while the per-update KL rises from 0.02-0.04 to 0.10-0.16 (docs/results/fig6-small-default, PPO)."""
+    while the per-update KL rises from 0.02-0.04 to 0.10-0.16 (docs/results/fig6-small-default, PPO); at 0.05 the KL
+    stays at 0.02 and they fall as far (docs/results/bounds/README.md)."""
     normalize_advantages: bool = True
     """Normalise advantages over the whole batch (mean 0, std 1) before the epochs."""
     bounds_coef: float = 0.0
