@@ -62,6 +62,7 @@ def _train_args(task: str, out: Path, iterations: int) -> list[str]:
     return ["train", "--task", task, "--method", "ppo", "--preset", "small", "--num-envs", "4", "--seed", "0",
             "--iterations", str(iterations), "--env", "max_episode_steps=10",
             "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8", *SMALL_NETS,
+            "ppo.schedule=linear", "ppo.target_kl=0.01",  # both derive from the iteration and rollout: exact resume
             "--no-progress", "--no-tensorboard", "--out", str(out)]
 
 
@@ -101,6 +102,9 @@ def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
     assert sum(r["episodes"] for r in got[at:]) > 0  # the resumed part went past an episode end
     for w, g in zip(want, got, strict=True):
         assert g == w, f"iteration {g['iteration']} differs after the resume"
+    # the small preset's 1e-4 annealed over the 6 iterations, the resumed ones included; the KL stop logs its steps
+    assert [r["losses"]["learning_rate"] for r in got] == pytest.approx([1e-4 * (1 - k / total) for k in range(total)])
+    assert all(1 <= r["losses"]["steps"] <= 20 for r in got)
     assert not (killed_run / ".checkpoint.pt.tmp999999999").exists()
 
 
