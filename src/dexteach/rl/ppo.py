@@ -190,18 +190,19 @@ class PPO:
         """Under schedule='linear', set the learning rate for a run `progress` (0..1) of the way to its budget."""
         if self.cfg.schedule != "linear":
             return
-        self.learning_rate = max(self.cfg.lr_min, self.cfg.learning_rate * (1.0 - progress))
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+        self._set_lr(max(self.cfg.lr_min, self.cfg.learning_rate * (1.0 - progress)))
 
     def _adapt_lr(self, kl: float) -> None:
         cfg = self.cfg
         if kl > 2.0 * cfg.desired_kl:
-            self.learning_rate = max(cfg.lr_min, self.learning_rate / cfg.lr_factor)
+            self._set_lr(max(cfg.lr_min, self.learning_rate / cfg.lr_factor))
         elif 0.0 < kl < cfg.desired_kl / 2.0:
-            self.learning_rate = min(cfg.lr_max, self.learning_rate * cfg.lr_factor)
+            self._set_lr(min(cfg.lr_max, self.learning_rate * cfg.lr_factor))
+
+    def _set_lr(self, lr: float) -> None:
+        self.learning_rate = lr
         for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+            group["lr"] = lr
 
     # --- persistence -----------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
