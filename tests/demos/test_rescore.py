@@ -61,6 +61,31 @@ def test_rescored_demo_equals_direct_rollout_under_new_config(task_name, tmp_pat
         assert not np.allclose(ep.rewards, ds.episodes[0].rewards)
 
 
+@pytest.mark.parametrize("task_name", sorted(TASKS))
+def test_a_dart_recording_rescores_with_its_executed_actions(task_name, tmp_path):
+    """Demos recorded with execution noise store the clean action: rescoring must send the noisy one again."""
+    task = make_vec(task_name, 1)
+    sigma = 0.5
+    ep = record_policy_episode(task, lambda o: torch.full((1, 52), 0.3), seed=3, max_steps=STEPS,
+                               execution_noise=sigma)
+    ds = load_demos(save_demos(make_dataset(task, [ep], make_retargeter("thesis"), {}, {"execution_noise": sigma}),
+                               tmp_path / "d.hdf5"))
+    assert np.all(ds.episodes[0].actions_raw == np.float32(0.3))  # the file keeps the clean action
+    out = rescore(ds, run_task_config(task_name, {"nthread": 2, "reward": "bidexhands"}))  # no physics error
+    from dexteach.demos.record import executed_action, execution_noise_rng
+
+    rng = execution_noise_rng(3)
+    obs, rew, succ = _direct_rollout(task_name, [executed_action(a, rng, sigma) for a in ds.episodes[0].actions_raw],
+                                     reward="bidexhands")
+    np.testing.assert_allclose(out.episodes[0].obs, obs, atol=1e-6)
+    np.testing.assert_allclose(out.episodes[0].rewards, rew, atol=1e-6)
+    assert np.array_equal(out.episodes[0].success, succ)
+    clean = ds.select([0])
+    clean.config = {**ds.config, "execution_noise": 0.0}  # what the code did before: replay the clean actions
+    with pytest.raises(DexteachError, match="does not reach its stored states"):
+        rescore(clean, run_task_config(task_name, {"reward": "bidexhands"}))
+
+
 def test_same_config_rescore_reproduces_the_recording(tmp_path):
     ds, _ = _record("open_scissors", tmp_path)
     out = rescore(ds, run_task_config("open_scissors", {}))

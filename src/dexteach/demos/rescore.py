@@ -5,7 +5,9 @@ another reward (``reward=bidexhands``) or observation layout (``obs_layout=thesi
 success are functions of the simulator state, and every demo stores the full state of every step, so they are
 recomputed rather than trusted: the task is built under the run's configuration (noise off: noise is the
 run's randomisation, not part of a score) with one env per step, env t gets stored state t, and one batched
-``step`` with the stored actions gives obs_{t+1}, r_t and success_t exactly as a rollout would. The state
+``step`` with the stored actions gives obs_{t+1}, r_t and success_t exactly as a rollout would (demos recorded
+with DART execution noise store the clean action: the executed one is regenerated from the demo's seed, as
+state replay does). The state
 each env reaches is compared with stored state t+1, so a changed rig or scene is refused, not mis-scored.
 
 Files written before the full configuration was stored are taken to use the task's defaults (plus the
@@ -23,7 +25,7 @@ import numpy as np
 import torch
 
 from dexteach.demos.dataset import DemoDataset
-from dexteach.demos.record import StateCodec
+from dexteach.demos.record import StateCodec, check_execution_noise, executed_action, execution_noise_rng
 from dexteach.errors import DexteachError
 from dexteach.tasks import PRESETS, TASKS, BimanualTask, build_config
 from dexteach.tasks.config import TaskConfig, predating_overrides, stored_config
@@ -111,7 +113,8 @@ def rescore(dataset: DemoDataset, run: TaskConfig, where: str = "the demos") -> 
         return dataset
     task = cls(min(CHUNK, longest), seed=0, config=cfg, backend="c")
     codec = StateCodec(task)
-    episodes = [_rescore_episode(task, codec, ep, i, where) for i, ep in enumerate(dataset.episodes)]
+    sigma = check_execution_noise(float((dataset.config or {}).get("execution_noise", 0.0)))
+    episodes = [_rescore_episode(task, codec, ep, i, where, sigma) for i, ep in enumerate(dataset.episodes)]
     out = dataset.select(list(range(dataset.num_episodes)))
     out.episodes = episodes
     out.obs_dim = task.obs_dim
@@ -134,8 +137,21 @@ def _decode(codec: StateCodec, rows: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _rescore_episode(task: BimanualTask, codec: StateCodec, ep, index: int, where: str):
+def _sent_actions(ep, sigma: float) -> np.ndarray:
+    """The actions the recording sent to the sim: the stored raw ones, plus DART execution noise.
+
+    With noise, the demo's draws are regenerated from its seed (`dexteach.demos.record.executed_action`).
+    """
+    raw = np.asarray(ep.actions_raw)
+    if sigma <= 0:
+        return raw
+    rng = execution_noise_rng(ep.seed)
+    return np.stack([executed_action(a, rng, sigma) for a in raw]) if len(raw) else raw
+
+
+def _rescore_episode(task: BimanualTask, codec: StateCodec, ep, index: int, where: str, sigma: float = 0.0):
     t_len, n = ep.num_steps, task.num_envs
+    sent = _sent_actions(ep, sigma)
     states = np.asarray(ep.states, np.float64)
     if states.ndim != 2 or states.shape[1] == 0:
         raise DexteachError(f"{where}: episode {index} stores no simulator states, so it cannot be rescored "
@@ -165,7 +181,7 @@ def _rescore_episode(task: BimanualTask, codec: StateCodec, ep, index: int, wher
         })
         if a == 0:
             obs[0] = task.observation()[0].numpy()
-        act = torch.as_tensor(np.asarray(ep.actions_raw)[rows], dtype=torch.float32)
+        act = torch.as_tensor(sent[rows], dtype=torch.float32)
         with torch.inference_mode():
             _, rew, term, trunc, info = task.step(act)
         obs[a + 1:a + 1 + k] = info["final_obs"][:k].numpy()
