@@ -130,6 +130,23 @@ def test_grid_all_trials_finish(grid):
     assert "4/4 trials done" in proc.stderr
 
 
+def test_each_done_trial_has_its_final_policy_evaluated_as_dexteach_eval_does(grid):
+    _, _, out, _, _ = grid
+    for key in TRIALS:
+        ev = json.loads((out / key / "eval.json").read_text())
+        assert ev["iteration"] == 4 and ev["episodes"] == 64  # the spec's default eval_episodes
+        assert ev["mean"]["policy"] == "mean" and ev["sampled"]["policy"] == "sampled"
+        assert (out / key / "train.log").read_text().count("--- final evaluation") == 2
+    run = out / "open_scissors/ibc-rl/seed0"  # a real task: the same numbers as the command a user types
+    ev = json.loads((run / "eval.json").read_text())
+    for policy, flag in (("mean", "--deterministic"), ("sampled", "--no-deterministic")):
+        # the trial's eval ran with OMP_NUM_THREADS=1; eval pins the run's rollout threads and seeds its draws
+        proc = cli("eval", run, "--episodes", 64, flag, env={**os.environ, "OMP_NUM_THREADS": "2"})
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout.strip().splitlines()[-1]) == ev[policy]
+    assert ev["mean"]["episodes"] == 64 and 0.0 <= ev["sampled"]["success_rate"] <= 1.0
+
+
 def test_status_table_from_files(grid):
     _, _, out, _, _ = grid
     proc = cli("experiment", "status", out)
@@ -175,6 +192,23 @@ def test_finished_trials_are_skipped_on_rerun(grid):
     assert {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS} == done_before
     for key in TRIALS:
         assert (out / key / "train.log").read_text().count("--- attempt") == 1
+
+
+def test_a_missing_or_corrupt_evaluation_is_done_again_and_nothing_retrains(grid):
+    _, spec, out, _, _ = grid
+    evals = {k: (out / k / "eval.json").read_text() for k in TRIALS}
+    done_before = {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS}
+    (out / "toy/ppo/seed0/eval.json").unlink()
+    (out / "open_scissors/ppo/seed0/eval.json").write_text('{"iteration": 4, "episodes": 64, "mean": ')  # torn
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 trials, 2 already done, 2 to run" in proc.stderr
+    assert proc.stderr.count("queued (done; its final policy is evaluated)") == 2
+    assert "toy/ppo/seed0: done (its final policy evaluated)" in proc.stderr
+    assert {k: (out / k / "eval.json").read_text() for k in TRIALS} == evals  # fixed evaluation seeds
+    assert {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS} == done_before
+    for key in TRIALS:
+        assert (out / key / "train.log").read_text().count("--- attempt") == 1  # evaluated, not retrained
 
 
 def test_a_trial_dir_of_another_spec_is_refused(grid):
@@ -321,6 +355,9 @@ BASE = 'seeds = 1\niterations = 2\nnum_envs = 4\n'
          "a trial asks for 1000 CPUs"),
         ('extends = "base.toml"\nseeds = 1\n', "base.toml, which is not there"),
         ('extends = "bad.toml"\n' + BASE, "a loop"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\neval_episodes = -1\n' + BASE, "eval_episodes must be >= 0"),
+        ('tasks = ["toy"]\nmethods = ["ppo"]\neval_episodes = 1.5\n' + BASE,
+         "eval_episodes: must be an int >= 0 (0: no final evaluation), got 1.5"),
     ],
 )
 def test_bad_spec_fails_before_any_trial(tmp_path, capsys, body, message):
@@ -464,6 +501,17 @@ def test_only_runs_the_selected_trials_and_a_full_rerun_does_the_rest(tmp_path):
     assert "experiment only: 2 of 2 trials done\n" in proc.stderr
     assert len(list(out.rglob("done.json"))) == 2
     assert (out / "toy/warm-start/seed1/done.json").stat().st_mtime_ns == first
+    assert len(list(out.rglob("eval.json"))) == 2
+
+
+def test_eval_episodes_zero_writes_no_evaluation(tmp_path):
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    spec, out = tmp_path / "noeval.toml", tmp_path / "out"
+    spec.write_text(ONLY.format(root=tmp_path).replace("seeds = 2", "seeds = 1\neval_episodes = 0"))
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "toy/warm-start/seed0/done.json").is_file() and not list(out.rglob("eval.json"))
+    assert "final evaluation" not in (out / "toy/warm-start/seed0/train.log").read_text()
 
 
 @pytest.mark.parametrize("only, message", [
@@ -504,6 +552,7 @@ def test_a_larger_budget_continues_finished_trials_as_one_longer_run(tmp_path):
     run = grown / "toy/warm-start/seed0"
     assert json.loads((run / "done.json").read_text())["iterations"] == 4
     assert "train --resume" in (run / "train.log").read_text().split("--- attempt")[-1]
+    assert json.loads((run / "eval.json").read_text())["iteration"] == 4  # evaluated again at the new budget
     assert cli("experiment", "run", long, "--out", fresh).returncode == 0
     assert iterations(run) == [1, 2, 3, 4]
     assert _learning(run) == _learning(fresh / "toy/warm-start/seed0")  # bit-exact, as `train --resume`

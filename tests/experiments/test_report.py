@@ -121,6 +121,30 @@ def test_report_table_against_hand_computed_numbers(tmp_path, capsys):
     assert (tmp_path / "rep" / "hand.png").stat().st_size > 10_000
 
 
+def test_the_final_policy_table_by_hand(tmp_path):
+    write_experiment(tmp_path)
+    (tmp_path / "rep").mkdir()
+    assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    assert "Final policy, evaluated" not in (tmp_path / "rep" / "report.md").read_text()  # no eval.json yet
+    numbers = {("ibc-rl", 0): (1.0, 0.25, 0.6, 0.3), ("ibc-rl", 1): (0.0, 0.75, 0.2, 0.5),
+               ("ppo", 0): (0.0, 0.5, 0.1, 0.2)}
+    for (group, seed), (m_s, s_s, m_n, s_n) in numbers.items():
+        (tmp_path / "open_scissors" / group / f"seed{seed}" / "eval.json").write_text(json.dumps({
+            "iteration": 20, "episodes": 8,
+            "mean": {"success_rate": m_s, "normalised_return": m_n},
+            "sampled": {"success_rate": s_s, "normalised_return": s_n}}))
+    # ppo seed 1: an evaluation of another iteration (a smaller budget) is not this trial's
+    (tmp_path / "open_scissors/ppo/seed1/eval.json").write_text(json.dumps({
+        "iteration": 10, "episodes": 8, "mean": {"success_rate": 1.0}, "sampled": {"success_rate": 1.0}}))
+    assert main(["experiment", "report", str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Final policy, evaluated" in md
+    # success mean action (1, 0) -> 0.5 ± 0.5; sampled (0.25, 0.75) -> 0.5 ± 0.25; norm. (0.6, 0.2), (0.3, 0.5);
+    # training final success: seeds 0 and 1 log 0.0 and 0.5
+    assert "| ibc-rl | 2/2 | 0.500 ± 0.500 | 0.500 ± 0.250 | 0.400 ± 0.200 | 0.400 ± 0.100 | 0.250 ± 0.250 |" in md
+    assert "| ppo | 1/2 | 0.000 | 0.500 | 0.100 | 0.200 | 0.000 |" in md
+
+
 def test_ratio_when_every_seed_reaches(tmp_path):
     CURVES["ppo"] = {0: [0.1] * 15 + [0.8] * 5, 1: [0.1] * 13 + [0.8] * 7}  # 80 % of 0.8 at 16 and 14
     try:

@@ -5,7 +5,9 @@ import torch
 
 from dexteach.errors import DexteachError
 from dexteach.rl import ToyVecEnv, Trainer, save_npz, toy_demos
-from dexteach.rl.run import actor, evaluate, load_policy, load_run, normalised_return
+from dexteach.rl.actor_critic import ActorCritic
+from dexteach.rl.run import actor, evaluate, load_policy, load_run, normalised_return, thread_counts
+from dexteach.threads import available_cores
 
 
 @pytest.mark.parametrize(
@@ -20,6 +22,20 @@ from dexteach.rl.run import actor, evaluate, load_policy, load_run, normalised_r
 )
 def test_normalised_return_by_hand(returns, lengths, reward_range, expected):
     assert normalised_return(returns, lengths, reward_range) == expected
+
+
+def test_thread_counts_by_hand(cfg_factory):
+    cfg = cfg_factory("ppo", num_envs=4)
+    small = ActorCritic(10, 2, cfg.policy)  # far under a million actor parameters
+    assert thread_counts(cfg, small) == (1, 1)
+    cfg.torch_threads, cfg.rollout_threads = 3, 0
+    assert thread_counts(cfg, small) == (3, 1)  # a small actor's rollouts stay on one thread
+    cfg.torch_threads, cfg.rollout_threads = 0, 0
+    cfg.policy.actor_hidden = [1024, 1024]  # 10*1024 + 1024*1024 + 1024*2 + biases > 1 M
+    big = ActorCritic(10, 2, cfg.policy)
+    assert thread_counts(cfg, big) == (available_cores(), available_cores())
+    cfg.rollout_threads = 2
+    assert thread_counts(cfg, big) == (available_cores(), 2)
 
 
 def test_trainer_metric_is_the_shared_normalised_return(cfg_factory):

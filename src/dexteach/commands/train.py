@@ -320,6 +320,10 @@ def _record_video(env: Any, policy: Any, path: Path, steps: int) -> None:
     render.write_video(path, render.rollout_frames(env, policy, steps))
 
 
+EVAL_SEED_OFFSET = 10_000
+"""``eval`` seeds its env and the sampled policy's draws with the run's seed plus this (not a training seed)."""
+
+
 @dataclass
 class EvalCmd:
     """Evaluate a run's checkpoint with the deterministic (mean) policy; print a JSON line."""
@@ -333,11 +337,15 @@ class EvalCmd:
     device: str | None = None
     """Torch device (default: the run's)."""
     deterministic: bool = True
-    """Act with the policy's mean; --no-deterministic samples from it, as during training."""
+    """Act with the policy's mean; --no-deterministic samples from it, as during training (seeded, so a
+    checkpoint evaluates to the same numbers every time)."""
 
     def run(self) -> int:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
-        from dexteach.rl.run import actor, checkpoint_of, evaluate, load_policy, load_run
+        import torch
+
+        from dexteach.rl.run import actor, checkpoint_of, evaluate, load_policy, load_run, thread_counts
+        from dexteach.threads import num_threads
 
         cfg, run = load_run(self.run_dir)
         checkpoint_of(self.run_dir)  # before the env is built
@@ -351,13 +359,15 @@ class EvalCmd:
         env = make_env(
             cfg.task,
             min(self.episodes, cfg.num_envs),
-            seed=cfg.seed + 10_000,
+            seed=cfg.seed + EVAL_SEED_OFFSET,
             device=device,
             **run_env_kwargs(cfg.task, cfg.env_kwargs, run.get("task_config")),
         )
         policy, _ = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device)
         act = actor(policy, self.deterministic)
-        result = evaluate(env, act, self.episodes)
+        torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)  # the sampled policy's draws: the same on every call
+        with num_threads(thread_counts(cfg, policy)[1]):  # as the run's rollouts: the same numbers on any machine
+            result = evaluate(env, act, self.episodes)
         print(
             json.dumps(
                 {

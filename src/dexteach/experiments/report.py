@@ -23,6 +23,11 @@ group whose mean peak is at least 10 % of the best peak above its mean final is 
 "faster" verdict then reads the peak level too. The *head start* (issue 21's measure) is the mean over a seed's
 first 20 logged values; with a warm-start and a PPO group the report checks issue 21's bar: warm-start's mean
 head start at least a quarter of the way from PPO's to the best final.
+
+Every number above comes from the training curve, i.e. from a policy that changes each iteration. Where the
+trials have ``eval.json`` (`dexteach.experiments.trial.evaluate_trial`: the final checkpoint, frozen, over the
+spec's ``eval_episodes``), a second table per task gives the final policy's success and normalised return,
+mean action and sampled, beside the training window's final success: what a user gets from the checkpoint.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.experiments.status import load_experiment
-from dexteach.experiments.trial import trial_state
+from dexteach.experiments.trial import read_eval, trial_state
 from dexteach.plots import legend_with_markers, read_metrics, save_figure
 
 LEVELS = (0.5, 0.8)
@@ -69,6 +74,8 @@ class Curve:
     success: float | None
     switches: list[int] = field(default_factory=list)
     replays: list[int] = field(default_factory=list)
+    evaluation: dict[str, dict] | None = None
+    """eval.json's entries (policy -> success_rate, normalised_return, ...) of the final checkpoint, if any."""
 
 
 def read_curve(run_dir: Path, budget: int) -> Curve | None:
@@ -200,6 +207,7 @@ def task_stats(out: Path, exp: dict, task: str) -> tuple[list[GroupStats], float
                     continue
                 c = read_curve(run_dir, t["iterations"])
                 if c is not None:
+                    c.evaluation = read_eval(run_dir)
                     curves.append(c)
         groups.append(GroupStats(name, label, curves, [final_value(c.values) for c in curves], {}, unfinished,
                                  [peak_value(c.values) for c in curves]))
@@ -423,6 +431,30 @@ def _it(x: float | None) -> str:
     return "not reached by every seed" if x is None else f"{x:.0f}"
 
 
+def _eval_number(c: Curve, policy: str, key: str) -> float | None:
+    value = (c.evaluation or {}).get(policy, {}).get(key)
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
+def eval_table(groups: list[GroupStats], episodes: int | None) -> list[str]:
+    """The final policies' table (markdown lines) of one task; none when no trial has an evaluation."""
+    if not any(c.evaluation for g in groups for c in g.curves):
+        return []
+    size = f"{episodes} episodes" if episodes else "its episodes"
+    lines = [f"Final policy, evaluated (each trial's last checkpoint, frozen, {size} from the task's reset "
+             "distribution with fixed evaluation seeds; `eval.json`): success and normalised return with the "
+             "mean action and with sampled actions, beside the training window's final success.", "",
+             "| group | evaluated | success, mean action | success, sampled | norm. return, mean action | "
+             "norm. return, sampled | training final success |", "|---|---|---|---|---|---|---|"]
+    for g in groups:
+        have = [c for c in g.curves if c.evaluation]
+        cells = [_mean_std([_eval_number(c, p, k) for c in have])
+                 for k in ("success_rate", "normalised_return") for p in ("mean", "sampled")]
+        lines.append(f"| {g.label} | {len(have)}/{len(g.curves)} | {' | '.join(cells)} | "
+                     f"{_mean_std([c.success for c in have])} |")
+    return [*lines, ""]
+
+
 def write_report(out: Path, report_dir: Path) -> list[Path]:
     """Write ``<name>.png`` and ``report.md`` into `report_dir`; return their paths."""
     out, report_dir = Path(out), Path(report_dir)
@@ -470,6 +502,7 @@ def write_report(out: Path, report_dir: Path) -> list[Path]:
             if (gain := nanmean(gains)) >= RISING_SHARE * bests[task]:
                 rising.append(f"{g.label} (+{gain:.3f})")
         lines.append("")
+        lines += eval_table(groups, exp.get("eval_episodes"))
         top = best_of(groups, "peaks")
         if not math.isnan(top):
             lines += [f"Best peak normalised return: {top:.3f}.", ""]

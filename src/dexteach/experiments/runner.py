@@ -35,7 +35,7 @@ from typing import Any
 from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Spec, Trial, check_demo_files, demo_file
-from dexteach.experiments.trial import DONE, STATE, check_identity, run_trial, trial_state
+from dexteach.experiments.trial import DONE, STATE, check_identity, eval_due, run_trial, trial_state
 from dexteach.proc import pid_alive
 from dexteach.threads import available_cores
 
@@ -87,7 +87,8 @@ def prepare(spec: Spec) -> None:
 def write_experiment(spec: Spec, out: Path) -> None:
     """DIR/experiment.json: what the report and status need (groups, labels, trials, budgets)."""
     data = {"name": spec.name, "title": spec.title, "figure": spec.figure, "preset": spec.preset,
-            "tasks": spec.tasks, "groups": spec.groups, "trials": [dataclasses.asdict(t) for t in spec.trials]}
+            "tasks": spec.tasks, "groups": spec.groups, "eval_episodes": spec.eval_episodes,
+            "trials": [dataclasses.asdict(t) for t in spec.trials]}
     tmp = out / f".{EXPERIMENT}.tmp{os.getpid()}"
     tmp.write_text(json.dumps(data, indent=2))
     os.replace(tmp, out / EXPERIMENT)
@@ -149,7 +150,9 @@ class _Progress:
 
 
 def _was(run_dir: Path, state: str, budget: int) -> str:
-    """Why a trial is queued again: its earlier state, or the smaller budget it finished at."""
+    """Why a trial is queued again: its earlier state, the smaller budget it finished at, or its evaluation."""
+    if state == "done":
+        return "(done; its final policy is evaluated)"
     done = rundir.read_json_or_none(run_dir / DONE) if state == "interrupted" else None
     if done is not None:
         return f"(finished {done.get('iterations')} iterations; the budget is now {budget})"
@@ -249,8 +252,11 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     if address is None and spec.resources.num_cpus > cores:  # Ray would queue it forever
         raise DexteachError(f"a trial asks for {spec.resources.num_cpus} CPUs ([resources] num_cpus) but this "
                             f"machine lets the run use {cores}: lower num_cpus, or use a cluster (--address)")
+    def due(t: Trial) -> bool:
+        return trial_state(out / t.key, t.iterations) != "done" or eval_due(out / t.key, spec.eval_episodes)
+
     ray = None
-    if any(trial_state(out / t.key, t.iterations) != "done" for t in selected):
+    if any(due(t) for t in selected):
         ray = import_ray()  # before anything is written or prepared
     out.mkdir(parents=True, exist_ok=True)
     lock = (out / ".runner.lock").open("w")
@@ -262,8 +268,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
     check_demo_files(spec, f"spec {spec.name}")  # the prepared files too, before any trial starts
     write_experiment(spec, out)
     states = {t.key: trial_state(out / t.key, t.iterations) for t in spec.trials}
-    todo = [t for t in selected if states[t.key] != "done"]
-    skipped = sum(s == "done" for s in states.values())
+    todo = [t for t in selected if due(t)]
+    todo_keys = {t.key for t in todo}
+    skipped = sum(states[t.key] == "done" and t.key not in todo_keys for t in spec.trials)
     unchosen = sum(states[t.key] != "done" and t.key not in chosen for t in spec.trials)
     left = f", {unchosen} left out by --only" if unchosen else ""
     print(f"experiment {spec.name}: {len(spec.trials)} trials, {skipped} already done, {len(todo)} to run{left} "
@@ -290,7 +297,8 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
         while (pending or refs) and not stop.signum:
             while pending and len(refs) < cap:
                 t = pending.pop(0)
-                refs[task.remote(dataclasses.asdict(t), str((out / t.key).absolute()), threads, cwd)] = t
+                refs[task.remote(dataclasses.asdict(t), str((out / t.key).absolute()), threads, cwd,
+                                 spec.eval_episodes)] = t
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=poll_s)
             progress.poll()
             for ref in ready:
@@ -302,6 +310,9 @@ def run_experiment(spec: Spec, out: Path, address: str | None = None, max_parall
                             pending.append(t)
                             progress.say(t.key, "queued", f"(stopped by a signal at iteration "
                                                           f"{result.get('iteration')}; resuming)")
+                        continue
+                    if result.get("state") == "evaluated":
+                        progress.say(t.key, "done", "(its final policy evaluated)")
                         continue
                     progress.say(t.key, "done", f"({result.get('wall_s', 0):.0f} s)")
                 except Exception as exc:  # Ray re-raised the trial's last failure after its retries

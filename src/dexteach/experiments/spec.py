@@ -32,11 +32,13 @@ PRESET_NAMES = ("small", "thesis")
 TOP_KEYS = {
     "name", "title", "figure", "tasks", "methods", "seeds", "preset", "iterations", "num_envs", "demos",
     "replay_demos", "env", "cfg", "resources", "arms", "by_preset", "prepare", "tensorboard", "extends",
+    "eval_episodes",
 }
 ARM_KEYS = {"label", "method", "demos", "replay_demos", "env", "cfg", "iterations", "num_envs"}
 BUDGET_KEYS = {"iterations", "num_envs", "env", "cfg", "resources", "arms"}
 RESOURCE_KEYS = {"num_cpus", "num_gpus", "max_retries"}
 PREPARE_KEYS = {"creates", "run", "needs"}
+EVAL_EPISODES = 64
 
 
 @dataclass
@@ -102,6 +104,9 @@ class Spec:
     resources: Resources
     prepare: list[PrepareStep]
     figure: str = ""
+    eval_episodes: int = EVAL_EPISODES
+    """Episodes of each finished trial's final evaluation (``eval.json``: its checkpoint's mean and sampled
+    policy, `dexteach eval`); 0: none."""
 
 
 def _fail(where: str, msg: str) -> typing.NoReturn:
@@ -305,6 +310,10 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
     if _typed(f"{where} resources.max_retries", resources.max_retries, int, "an int >= 0") < 0:
         _fail(where, "resources.max_retries must be >= 0")
     tensorboard = _typed(f"{where} tensorboard", data.get("tensorboard", False), bool, "true or false")
+    eval_episodes = _typed(f"{where} eval_episodes", data.get("eval_episodes", EVAL_EPISODES), int,
+                           "an int >= 0 (0: no final evaluation)")
+    if eval_episodes < 0:
+        _fail(where, f"eval_episodes must be >= 0 (0: no final evaluation), got {eval_episodes}")
 
     methods = _typed(f"{where} methods", data.get("methods", []), list, "a list of methods")
     for m in methods:
@@ -386,7 +395,7 @@ def load_spec(path: str | Path, preset: str | None = None, check_files: bool = T
     title = _typed(f"{where} title", data.get("title", name), str, "a string")
     figure = _typed(f"{where} figure", data.get("figure", ""), str, "a string")
     spec = Spec(name, title, preset, list(tasks), {k: g["label"] for k, g in groups.items()}, trials, resources,
-                prepare, figure)
+                prepare, figure, eval_episodes)
     if check_files:
         check_demo_files(spec, where, existing_only=True)  # a prepare step makes the others: checked after it
     return spec

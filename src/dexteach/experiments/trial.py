@@ -11,6 +11,14 @@ Files in a trial dir besides the run's own (`dexteach.rundir`: config, metrics, 
 ``train.log`` and, written atomically when the run reached its budget, ``done.json``. The state is decided
 from these files alone: done (done.json covers the budget), running, interrupted (checkpoint or metrics but
 not running), failed, pending (nothing yet).
+
+A done trial then gets ``eval.json``: its final checkpoint rolled out by ``dexteach eval`` with the mean and
+with the sampled policy over the spec's ``eval_episodes`` (fixed evaluation seeds, the task's reset
+distribution). Why: the training curve's success and return come from a policy that changes every
+iteration, and a frozen checkpoint can do much better or worse (grasp_and_place, 2026-12-24: a trial whose
+training window ended at success 0.07 evaluates to 1.00 with its mean policy; another's 0.11 to 0.02
+sampled); what a user takes away is the checkpoint. An ``eval.json`` of another iteration or episode count
+(the budget grew, the spec changed) is done again.
 """
 
 from __future__ import annotations
@@ -31,7 +39,9 @@ from dexteach.errors import DexteachError
 from dexteach.experiments.spec import Trial
 from dexteach.proc import die_with_parent_by, pid_alive
 
-DONE, STATE, TRIAL, LOG = "done.json", "state.json", "trial.json", "train.log"
+DONE, STATE, TRIAL, LOG, EVAL = "done.json", "state.json", "trial.json", "train.log", "eval.json"
+#: eval.json's entries: the policy -> its `dexteach eval` flag
+POLICIES = {"mean": "--deterministic", "sampled": "--no-deterministic"}
 #: `dexteach train` stopped by SIGTERM or SIGINT: after a checkpoint (143, 130), or before its handler was set
 #: (killed by the signal: Popen's -15, -2)
 STOPPED_RC = (128 + signal.SIGTERM, 128 + signal.SIGINT, -signal.SIGTERM, -signal.SIGINT)
@@ -57,6 +67,58 @@ def trial_state(run_dir: Path, budget: int) -> str:
     if (run_dir / rundir.CHECKPOINT).is_file() or rundir.has_metrics(run_dir) or done is not None:
         return "interrupted"
     return "pending"
+
+
+def eval_due(run_dir: Path, episodes: int) -> bool:
+    """Whether a done trial still needs its final evaluation: none yet, or one of another iteration or size."""
+    done = rundir.read_json_or_none(Path(run_dir) / DONE)
+    if episodes <= 0 or done is None:
+        return False
+    ev = rundir.read_json_or_none(Path(run_dir) / EVAL)
+    return not (isinstance(ev, dict) and ev.get("iteration") == done.get("iterations")
+                and ev.get("episodes") == episodes and all(isinstance(ev.get(p), dict) for p in POLICIES))
+
+
+def read_eval(run_dir: Path) -> dict[str, dict[str, Any]] | None:
+    """The trial's eval.json entries (policy -> its numbers) when they evaluated its final iteration, else None."""
+    done = rundir.read_json_or_none(Path(run_dir) / DONE)
+    ev = rundir.read_json_or_none(Path(run_dir) / EVAL)
+    if not isinstance(ev, dict) or done is None or ev.get("iteration") != done.get("iterations"):
+        return None
+    got = {p: ev[p] for p in POLICIES if isinstance(ev.get(p), dict)}
+    return got if len(got) == len(POLICIES) else None
+
+
+def evaluate_trial(run_dir: Path, episodes: int, threads: int, cwd: str | None = None) -> dict[str, Any]:
+    """Roll the done trial's checkpoint out with each policy (``dexteach eval``, a child each); write eval.json.
+
+    The children's output goes to ``train.log``; one that fails raises with its last line (eval.json untouched).
+    """
+    out = Path(run_dir)
+    done = rundir.read_json_or_none(out / DONE) or {}
+    result: dict[str, Any] = {"iteration": done.get("iterations"), "episodes": episodes}
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    with (out / LOG).open("a") as log:
+        for policy, flag in POLICIES.items():
+            argv = ["eval", str(out), "--episodes", str(episodes), flag]
+            log.write(f"--- final evaluation on {socket.gethostname()}: dexteach {' '.join(argv)}\n")
+            log.flush()
+            proc = subprocess.run([sys.executable, "-m", "dexteach.cli", *argv], stdout=subprocess.PIPE,
+                                  stderr=log, text=True, env=env, cwd=cwd,
+                                  preexec_fn=die_with_parent_by(signal.SIGTERM))
+            log.write(proc.stdout)
+            lines = proc.stdout.strip().splitlines()
+            try:
+                result[policy] = json.loads(lines[-1]) if proc.returncode == 0 and lines else None
+            except json.JSONDecodeError:
+                result[policy] = None
+            if not isinstance(result[policy], dict):
+                log.flush()
+                tail = (out / LOG).read_text(errors="replace").strip().splitlines()[-1:] or [""]
+                raise RuntimeError(f"{out}: final evaluation ({policy} policy) failed, exit {proc.returncode}: "
+                                   f"{tail[0][-300:]}")
+    rundir.write_json(out / EVAL, result)
+    return result
 
 
 def train_argv(trial: Trial, run_dir: Path, threads: int) -> list[str]:
@@ -102,8 +164,11 @@ def _fresh_start(run_dir: Path) -> None:
         shutil.rmtree(p) if p.is_dir() else p.unlink()
 
 
-def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str | None = None) -> dict[str, Any]:
-    """Run (or resume) one trial to its budget; write done.json; raise on failure so Ray retries it.
+def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str | None = None,
+              eval_episodes: int = 0) -> dict[str, Any]:
+    """Run (or resume) one trial to its budget; write done.json and eval.json; raise on failure (Ray retries).
+
+    eval.json: `evaluate_trial` with `eval_episodes` > 0; a done trial whose evaluation is due only evaluates.
 
     A child stopped by SIGTERM or SIGINT (it checkpointed) is no failure: state ``stopped``, nothing raised, so
     Ray does not retry it; the driver resumes it or, when the driver itself is stopping, leaves it.
@@ -114,6 +179,9 @@ def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str |
     trial, out = Trial(**trial_data), Path(run_dir)
     out.mkdir(parents=True, exist_ok=True)
     if trial_state(out, trial.iterations) == "done":
+        if eval_due(out, eval_episodes):
+            evaluate_trial(out, eval_episodes, threads, cwd)
+            return {"key": trial.key, "state": "evaluated"}
         return {"key": trial.key, "state": "skipped"}
     resume = (out / rundir.CHECKPOINT).is_file()
     if not resume:
@@ -154,4 +222,6 @@ def run_trial(trial_data: dict[str, Any], run_dir: str, threads: int, cwd: str |
             "trial": dataclasses.asdict(trial)}
     rundir.write_json(out / DONE, done)
     rundir.write_json(out / STATE, {"state": "done", "attempt": attempt, "host": socket.gethostname()})
+    if eval_due(out, eval_episodes):
+        evaluate_trial(out, eval_episodes, threads, cwd)
     return {"key": trial.key, "state": "done", "resumed": resume, "wall_s": wall}

@@ -25,6 +25,7 @@ from dexteach.errors import DexteachError
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.config import TrainConfig, from_dict
 from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
+from dexteach.threads import available_cores
 from dexteach.vec_env import VecEnv
 
 Act = Callable[[torch.Tensor], torch.Tensor]  # observations (N, obs_dim) -> actions (N, action_dim) in [-1, 1]
@@ -88,6 +89,24 @@ def load_policy(run_dir: Path, cfg: TrainConfig, obs_dim: int, action_dim: int,
     policy = ActorCritic(obs_dim, action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
     load_policy_weights(policy, state["ppo"]["policy"], path)
     return policy, state
+
+
+SMALL_ACTOR = 1_000_000
+"""Actors with fewer parameters run on one torch thread by default (BENCHMARKS.md "Shared cores")."""
+
+
+def thread_counts(cfg: TrainConfig, policy: ActorCritic) -> tuple[int, int]:
+    """(torch threads of the update, torch threads of rollout inference) for the run's config.
+
+    ``0`` in the config means auto: 1 for actors under `SMALL_ACTOR` parameters, else every core this process
+    may use (rollouts: ``torch_threads``). ``eval`` uses the rollout count too, so that a checkpoint evaluates to
+    the same numbers whatever the machine's cores or ``OMP_NUM_THREADS`` (the thread count changes how a matmul
+    rounds, and a rollout amplifies that).
+    """
+    actor_params = sum(p.numel() for n, p in policy.named_parameters() if not n.startswith("critic"))
+    small = actor_params < SMALL_ACTOR
+    update = cfg.torch_threads or (1 if small else available_cores())
+    return update, cfg.rollout_threads or (1 if small else update)
 
 
 def actor(policy: ActorCritic, deterministic: bool = True) -> Act:

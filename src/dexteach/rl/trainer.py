@@ -50,9 +50,9 @@ from dexteach.rl.control import CommandInbox, load_teacher_demos
 from dexteach.rl.demos import ConcatDemos, DemoData, DemoLoader, validate_demos
 from dexteach.rl.ppo import PPO
 from dexteach.rl.progress import Progress
-from dexteach.rl.run import normalised_return
+from dexteach.rl.run import normalised_return, thread_counts
 from dexteach.rl.schedule import default_plugins
-from dexteach.threads import available_cores, num_threads
+from dexteach.threads import num_threads
 from dexteach.vec_env import VecEnv
 
 # events printed on stderr even without the progress bar: what a teacher watching the log must see
@@ -122,11 +122,8 @@ class Trainer:
         self.load_demos = load_demos  # reads a teacher's demo file; rl reads none itself (see rl.demos.DemoLoader)
         self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
-        actor_params = sum(p.numel() for n, p in self.policy.named_parameters() if not n.startswith("critic"))
-        small = actor_params < 1_000_000
-        self.torch_threads = cfg.torch_threads or (1 if small else available_cores())
+        self.torch_threads, self._rollout_threads = thread_counts(cfg, self.policy)
         torch.set_num_threads(self.torch_threads)
-        self._rollout_threads = cfg.rollout_threads or (1 if small else self.torch_threads)
         self.bc = BehaviourCloning(self.policy, cfg.bc, self.ppo.optimizer)
         n_sub = max(1, len(env.subtasks))
         self.plugins = default_plugins(cfg.method, cfg.curriculum, cfg.stuck, n_sub) if plugins is None else plugins
