@@ -159,6 +159,8 @@ def test_status_table_from_files(grid):
     scissors = next(line for line in lines if line.startswith("open_scissors/ppo/seed0"))
     last = [json.loads(x) for x in (out / "open_scissors/ppo/seed0/metrics.jsonl").read_text().splitlines()][-1]
     assert scissors.split()[3] == f"{last['normalised_return']:.3f}"
+    ev = json.loads((out / "open_scissors/ppo/seed0/eval.json").read_text())
+    assert scissors.split()[5:8] == [f"{ev['mean']['success_rate']:.3f}", "/", f"{ev['sampled']['success_rate']:.3f}"]
     assert lines[-1] == "4 done (of 4)"
 
 

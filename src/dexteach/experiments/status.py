@@ -1,7 +1,8 @@
 """``dexteach experiment status``: the table of trials from the experiment dir's files alone.
 
 Columns: trial (task/group/seed), state (see `dexteach.experiments.trial.trial_state`), iteration / budget,
-the last logged normalised return and success rate (the trainer's means over its last N episodes).
+the last logged normalised return and success rate (the trainer's means over its last N episodes), and the
+final policy's evaluated success with the mean action and sampled (eval.json; "-" before it is written).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from typing import Any
 
 from dexteach import rundir
 from dexteach.errors import DexteachError
-from dexteach.experiments.trial import trial_state
+from dexteach.experiments.trial import read_eval, trial_state
 
 
 def _plain(value: Any) -> bool:
@@ -41,15 +42,24 @@ def load_experiment(out: Path) -> dict[str, Any]:
 
 
 def status_rows(out: Path) -> list[dict[str, Any]]:
-    """One dict per trial: key, state, iteration, budget, normalised_return, success_rate."""
+    """One dict per trial: key, state, iteration, budget, normalised_return, success_rate, eval_mean, eval_sampled.
+
+    The last two: the final policy's success rate with the mean action and sampled (eval.json), else None.
+    """
     rows = []
     for t in load_experiment(out)["trials"]:
         key = f"{t['task']}/{t['group']}/seed{t['seed']}"
         last = rundir.last_row(Path(out) / key) or {}
+        ev = read_eval(Path(out) / key) or {}
         rows.append({"trial": key, "state": trial_state(Path(out) / key, t["iterations"]),
                      "iteration": last.get("iteration", 0), "budget": t["iterations"],
-                     "normalised_return": last.get("normalised_return"), "success_rate": last.get("success_rate")})
+                     "normalised_return": last.get("normalised_return"), "success_rate": last.get("success_rate"),
+                     **{f"eval_{p}": _number(ev.get(p, {}).get("success_rate")) for p in ("mean", "sampled")}})
     return rows
+
+
+def _number(value: Any) -> float | None:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def _fmt(value: float | None) -> str:
@@ -59,11 +69,13 @@ def _fmt(value: float | None) -> str:
 def format_status(rows: list[dict[str, Any]]) -> str:
     """A fixed-width text table plus a count per state."""
     width = max([len("trial"), *(len(r["trial"]) for r in rows)])
-    lines = [f"{'trial':<{width}}  {'state':<11}  {'iteration':>11}  {'norm. return':>12}  {'success':>7}"]
+    lines = [f"{'trial':<{width}}  {'state':<11}  {'iteration':>11}  {'norm. return':>12}  {'success':>7}  "
+             f"{'eval success (mean / sampled)':>29}"]
     for r in rows:
         it = f"{r['iteration']}/{r['budget']}"
+        ev = "-" if r.get("eval_mean") is None else f"{_fmt(r['eval_mean'])} / {_fmt(r['eval_sampled'])}"
         lines.append(f"{r['trial']:<{width}}  {r['state']:<11}  {it:>11}  {_fmt(r['normalised_return']):>12}  "
-                     f"{_fmt(r['success_rate']):>7}")
+                     f"{_fmt(r['success_rate']):>7}  {ev:>29}")
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["state"]] = counts.get(r["state"], 0) + 1

@@ -16,7 +16,7 @@ A done trial then gets ``eval.json``: its final checkpoint rolled out by ``dexte
 with the sampled policy over the spec's ``eval_episodes`` (fixed evaluation seeds, the task's reset
 distribution). Why: the training curve's success and return come from a policy that changes every
 iteration, and a frozen checkpoint can do much better or worse (grasp_and_place, 2026-12-24: a trial whose
-training window ended at success 0.07 evaluates to 1.00 with its mean policy; another's 0.11 to 0.02
+training window ended at success 0.18 evaluates to 64/64 with its mean action; another's 0.11 to 1/64
 sampled); what a user takes away is the checkpoint. An ``eval.json`` of another iteration or episode count
 (the budget grew, the spec changed) is done again.
 """
