@@ -63,6 +63,7 @@ def _train_args(task: str, out: Path, iterations: int) -> list[str]:
             "--iterations", str(iterations), "--env", "max_episode_steps=10",
             "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8", *SMALL_NETS,
             "ppo.schedule=linear", "ppo.target_kl=0.01",  # both derive from the iteration and rollout: exact resume
+            "log.keep_every=3",  # policies kept at 3 and 6: the killed run writes 3 before or after its kill
             "--no-progress", "--no-tensorboard", "--out", str(out)]
 
 
@@ -94,6 +95,8 @@ def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
     with metrics.open("a") as f:  # a torn last line, as a kill inside a write leaves it
         f.write('{"iteration": 99, "env_st')
     (killed_run / ".checkpoint.pt.tmp999999999").write_bytes(b"")  # a stale temp file of a dead writer
+    (killed_run / "policies").mkdir(exist_ok=True)
+    (killed_run / "policies" / ".iteration_3.pt.tmp999999999").write_bytes(b"")  # ... and of a kept policy
     resumed = _cli("train", "--resume", str(killed_run), "--iterations", str(total), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert straight.wait(120) == 0, straight.stderr.read()[-2000:]
@@ -106,6 +109,17 @@ def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
     assert [r["losses"]["learning_rate"] for r in got] == pytest.approx([1e-4 * (1 - k / total) for k in range(total)])
     assert all(1 <= r["losses"]["steps"] <= 20 for r in got)
     assert not (killed_run / ".checkpoint.pt.tmp999999999").exists()
+    for it in (3, total):  # the kept policies are the uninterrupted run's, and eval reads them
+        mine, theirs = (runio.load_checkpoint(r / "policies" / f"iteration_{it}.pt")
+                        for r in (killed_run, straight_run))
+        assert mine["iteration"] == it and mine["ppo"]["policy"].keys() == theirs["ppo"]["policy"].keys()
+        assert all(torch.equal(mine["ppo"]["policy"][k], theirs["ppo"]["policy"][k]) for k in mine["ppo"]["policy"])
+    assert sorted(p.name for p in (killed_run / "policies").iterdir()) == ["iteration_3.pt", f"iteration_{total}.pt"]
+    kept, last = (_cli("eval", str(killed_run), "--episodes", "2", *it) for it in (("--iteration", str(total)), ()))
+    assert kept.returncode == 0 and last.returncode == 0, kept.stderr + last.stderr
+    assert json.loads(kept.stdout) == json.loads(last.stdout)  # the last kept policy is the checkpoint's
+    early = json.loads(_cli("eval", str(killed_run), "--episodes", "2", "--iteration", "3").stdout)
+    assert early["iteration"] == 3 and json.loads(last.stdout)["iteration"] == total
 
 
 # --- run dirs (toy task, in process) -----------------------------------------------------------------------

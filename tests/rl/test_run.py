@@ -125,6 +125,32 @@ def test_load_policy_gives_the_trained_weights(cfg_factory, tmp_path):
         load_policy(tmp_path, cfg, ToyVecEnv.obs_dim, ToyVecEnv.action_dim)
 
 
+def test_kept_policies_are_the_policy_of_their_iteration(cfg_factory, tmp_path):
+    cfg = cfg_factory("ppo", num_envs=4)
+    cfg.log.keep_every = 2
+    tr = Trainer(cfg, ToyVecEnv(4), run_dir=tmp_path)
+    seen = {}
+    for total in (2, 4, 5):
+        tr.train(total)
+        seen[tr.iteration] = {k: v.clone() for k, v in tr.policy.state_dict().items()}
+    assert sorted(p.name for p in (tmp_path / "policies").iterdir()) == ["iteration_2.pt", "iteration_4.pt"]
+    (tmp_path / "run.json").write_text('{"task": "toy", "demos": null, "replay_demos": null}')
+    run_cfg, _ = load_run(tmp_path)
+    for it in (2, 4):
+        policy, state = load_policy(tmp_path, run_cfg, ToyVecEnv.obs_dim, ToyVecEnv.action_dim, iteration=it)
+        assert state["iteration"] == it
+        assert all(torch.equal(policy.state_dict()[k], seen[it][k]) for k in seen[it])
+        assert not all(torch.equal(policy.state_dict()[k], seen[5][k]) for k in seen[it])  # not the latest
+    with pytest.raises(DexteachError, match=r"kept no policy at iteration 3; kept: 2, 4"):
+        load_policy(tmp_path, run_cfg, ToyVecEnv.obs_dim, ToyVecEnv.action_dim, iteration=3)
+    plain = tmp_path / "plain"
+    Trainer(cfg_factory("ppo", num_envs=4), ToyVecEnv(4), run_dir=plain).train(2)
+    assert not (plain / "policies").exists()  # keep_every = 0: none kept
+    (plain / "run.json").write_text('{"task": "toy", "demos": null, "replay_demos": null}')
+    with pytest.raises(DexteachError, match="it keeps none"):
+        load_policy(plain, load_run(plain)[0], ToyVecEnv.obs_dim, ToyVecEnv.action_dim, iteration=2)
+
+
 def test_add_demos_reads_through_the_given_loader(cfg_factory, tmp_path):
     """rl reads no demo file: add-demos goes through the loader the caller gives, and is refused without one."""
     cfg = cfg_factory("ibc-rl", num_envs=4)

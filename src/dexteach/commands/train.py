@@ -336,6 +336,9 @@ class EvalCmd:
     """Also record a video of env 0 to this .mp4 (needs a renderable env)."""
     device: str | None = None
     """Torch device (default: the run's)."""
+    iteration: int | None = None
+    """Evaluate the policy kept at this iteration (a run trained with --cfg log.keep_every=N) instead of the
+    checkpoint's latest one."""
     deterministic: bool = True
     """Act with the policy's mean; --no-deterministic samples from it, as during training (seeded, so a
     checkpoint evaluates to the same numbers every time)."""
@@ -344,11 +347,19 @@ class EvalCmd:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
         import torch
 
-        from dexteach.rl.run import actor, checkpoint_of, evaluate, load_policy, load_run, thread_counts
+        from dexteach.rl.run import (
+            actor,
+            checkpoint_of,
+            evaluate,
+            kept_policy_of,
+            load_policy,
+            load_run,
+            thread_counts,
+        )
         from dexteach.threads import num_threads
 
         cfg, run = load_run(self.run_dir)
-        checkpoint_of(self.run_dir)  # before the env is built
+        checkpoint_of(self.run_dir) if self.iteration is None else kept_policy_of(self.run_dir, self.iteration)
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
         from dexteach.rl.config import check_device
@@ -363,7 +374,7 @@ class EvalCmd:
             device=device,
             **run_env_kwargs(cfg.task, cfg.env_kwargs, run.get("task_config")),
         )
-        policy, _ = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device)
+        policy, state = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device, self.iteration)
         act = actor(policy, self.deterministic)
         torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)  # the sampled policy's draws: the same on every call
         with num_threads(thread_counts(cfg, policy)[1]):  # as the run's rollouts: the same numbers on any machine
@@ -371,6 +382,7 @@ class EvalCmd:
         print(
             json.dumps(
                 {
+                    "iteration": state["iteration"],
                     "episodes": result.episodes,
                     "policy": "mean" if self.deterministic else "sampled",
                     "mean_return": result.mean_return,

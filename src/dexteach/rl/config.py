@@ -238,6 +238,10 @@ class LogConfig:
     stays so)."""
     save_interval: int = 50
     """Write RUN_DIR/checkpoint.pt every this many iterations (and at the end)."""
+    keep_every: int = 0
+    """Also keep the policy every this many iterations, as RUN_DIR/policies/iteration_<N>.pt (its weights and
+    iteration, as rsl_rl's model_<N>.pt): `dexteach eval RUN --iteration N` evaluates one frozen, e.g. at a
+    training curve's peak. 0: keep none (the checkpoint holds only the latest policy)."""
     poll_seconds: float = 0.5
     """Sleep between polls of the command channel while paused or waiting for demos."""
 
@@ -372,7 +376,7 @@ BOUNDS: dict[type, dict[str, Bound]] = {
                "critic_warmup": Bound(0, 1_000_000), "aux_weight": AT_LEAST_0, "aux_decay": UNIT},
     CurriculumConfig: {"weight": UNIT},
     StuckConfig: {"window": AT_LEAST_1},
-    LogConfig: {"save_interval": AT_LEAST_1, "poll_seconds": POSITIVE},
+    LogConfig: {"save_interval": AT_LEAST_1, "keep_every": AT_LEAST_0, "poll_seconds": POSITIVE},
     FilterConfig: {"a_threshold": AT_LEAST_0, "epsilon": AT_LEAST_0, "k": AT_LEAST_1, "dims": AT_LEAST_0},
     TrainConfig: {"seed": Bound(0, 2**32 - 1), "iterations": AT_LEAST_1, "num_envs": Bound(1, MAX_ENVS),
                   "torch_threads": Bound(0, MAX_THREADS), "rollout_threads": Bound(0, MAX_THREADS),

@@ -12,6 +12,7 @@ the VecEnv protocol is used; the command layer builds the env.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +25,7 @@ from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.config import TrainConfig, from_dict
-from dexteach.rl.runio import CHECKPOINT, load_checkpoint, load_policy_weights
+from dexteach.rl.runio import CHECKPOINT, POLICIES, kept_policy, load_checkpoint, load_policy_weights
 from dexteach.threads import available_cores
 from dexteach.vec_env import VecEnv
 
@@ -77,14 +78,28 @@ def checkpoint_of(run_dir: Path) -> Path:
     return path
 
 
+def kept_policy_of(run_dir: Path, iteration: int) -> Path:
+    """The policy file `LogConfig.keep_every` kept at `iteration`; one line listing the kept ones when absent."""
+    path = kept_policy(run_dir, iteration)
+    if path.is_file():
+        return path
+    kept = sorted(int(m[1]) for p in (run_dir / POLICIES).glob("iteration_*.pt")
+                  if (m := re.fullmatch(r"iteration_(\d+)\.pt", p.name)))
+    have = (f"kept: {', '.join(map(str, kept[:8]))}{' ...' if len(kept) > 8 else ''}" if kept
+            else "it keeps none (train with --cfg log.keep_every=N)")
+    raise DexteachError(f"{run_dir} kept no policy at iteration {iteration}; {have}")
+
+
 def load_policy(run_dir: Path, cfg: TrainConfig, obs_dim: int, action_dim: int,
-                device: str | torch.device = "cpu") -> tuple[ActorCritic, dict[str, Any]]:
+                device: str | torch.device = "cpu", iteration: int | None = None
+                ) -> tuple[ActorCritic, dict[str, Any]]:
     """The run's actor-critic for an env of these dims, weights from its checkpoint; and the checkpoint.
 
-    ``cfg`` is the run's (`load_run`): it gives the network sizes. Weights that do not fit (another task or net
-    size) raise one line naming the checkpoint.
+    ``cfg`` is the run's (`load_run`): it gives the network sizes. ``iteration``: the policy kept at that
+    iteration (`LogConfig.keep_every`) instead of the checkpoint's. Weights that do not fit (another task or net
+    size) raise one line naming the file.
     """
-    path = checkpoint_of(run_dir)
+    path = checkpoint_of(run_dir) if iteration is None else kept_policy_of(run_dir, iteration)
     state = load_checkpoint(path)
     policy = ActorCritic(obs_dim, action_dim, cfg.policy, cfg.ppo.squared_std).to(device)
     load_policy_weights(policy, state["ppo"]["policy"], path)

@@ -29,6 +29,12 @@ from dexteach.errors import DexteachError
 from dexteach.proc import pid_alive
 
 CHECKPOINT = rundir.CHECKPOINT
+POLICIES = "policies"  # RUN_DIR/policies/iteration_<N>.pt: the policies `LogConfig.keep_every` keeps
+
+
+def kept_policy(run_dir: str | Path, iteration: int) -> Path:
+    """Where the policy kept at `iteration` lives (`LogConfig.keep_every`)."""
+    return Path(run_dir) / POLICIES / f"iteration_{int(iteration)}.pt"
 NDARRAY = "__ndarray__"  # marks a numpy array stored as a tensor by `pack`
 _TMP = re.compile(r"^\..+\.tmp(\d+)$")  # atomic writes' temp names (`rundir.tmp_name`): .NAME.tmp<PID>
 
@@ -145,9 +151,14 @@ def load_policy_weights(module: torch.nn.Module, weights: dict[str, Any], path: 
 
 
 def clean_stale_tmp(run_dir: str | Path) -> list[Path]:
-    """Remove ``.NAME.tmp<PID>`` files of atomic writes whose process is gone; returns what was removed."""
+    """Remove ``.NAME.tmp<PID>`` files of atomic writes whose process is gone; returns what was removed.
+
+    Looks in the dir and in its `POLICIES` folder (a kill while a kept policy was written leaves one there).
+    """
     removed = []
-    for p in Path(run_dir).iterdir() if Path(run_dir).is_dir() else ():
+    run_dir = Path(run_dir)
+    dirs = [d for d in (run_dir, run_dir / POLICIES) if d.is_dir()]
+    for p in (p for d in dirs for p in d.iterdir()):
         m = _TMP.match(p.name)
         if m and p.is_file() and int(m.group(1)) != os.getpid() and not pid_alive(int(m.group(1))):
             p.unlink(missing_ok=True)

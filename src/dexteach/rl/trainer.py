@@ -416,7 +416,27 @@ class Trainer:
             self._writer.write(metrics)
         if self.run_dir is not None and self.iteration % self.cfg.log.save_interval == 0:
             self.save()
+        keep = self.cfg.log.keep_every
+        if self.run_dir is not None and keep and self.iteration % keep == 0:
+            self.keep_policy()
         return metrics
+
+    def keep_policy(self) -> Path:
+        """Write this iteration's policy to RUN_DIR/policies/iteration_<N>.pt (weights and iteration), atomically.
+
+        A checkpoint-shaped file (`runio.load_checkpoint` reads it), without the optimiser, envs or buffers: only
+        ``eval`` (and ``demos synth --expert``) read it, never a resume.
+        """
+        if self.run_dir is None:
+            raise DexteachError("no run dir to keep the policy in")
+        path = runio.kept_policy(self.run_dir, self.iteration)
+        path.parent.mkdir(exist_ok=True)
+        try:
+            runio.save_checkpoint({"iteration": self.iteration, "env_steps": self.env_steps,
+                                   "ppo": {"policy": self.policy.state_dict()}}, path)
+        except DexteachError as exc:
+            raise DexteachError(f"stopped at iteration {self.iteration}: {exc}") from None
+        return path
 
     def _demo_term(self, critic_only: bool) -> tuple[torch.Tensor, torch.Tensor, float, int] | None:
         """The BC term of this iteration's PPO loss: the last BC phase's pairs, weight aux_weight * aux_decay^age."""
