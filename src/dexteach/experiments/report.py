@@ -446,7 +446,7 @@ def eval_table(groups: list[GroupStats], episodes: int | None) -> list[str]:
              "mean action and with sampled actions, beside the training window's final success.", "",
              "| group | evaluated | success, mean action | success, sampled | norm. return, mean action | "
              "norm. return, sampled | training final success |", "|---|---|---|---|---|---|---|"]
-    for g in groups:
+    for g in (g for g in groups if g.curves):  # a group left out (--only) or not finished has no row
         have = [c for c in g.curves if c.evaluation]
         cells = [_mean_std([_eval_number(c, p, k) for c in have])
                  for k in ("success_rate", "normalised_return") for p in ("mean", "sampled")]
