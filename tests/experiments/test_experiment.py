@@ -506,6 +506,27 @@ def test_only_runs_the_selected_trials_and_a_full_rerun_does_the_rest(tmp_path):
     assert len(list(out.rglob("eval.json"))) == 2
 
 
+def test_a_final_evaluation_that_fails_is_reported_in_one_line_and_retried_by_a_rerun(tmp_path):
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    spec, out = tmp_path / "one.toml", tmp_path / "out"
+    spec.write_text(ONLY.format(root=tmp_path).replace("seeds = 2", "seeds = 1"))
+    assert cli("experiment", "run", spec, "--out", out).returncode == 0
+    run = out / "toy/warm-start/seed0"
+    good = (run / "checkpoint.pt").read_bytes()
+    (run / "eval.json").unlink()
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")  # a disk error after the run finished
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 1
+    line = next(x for x in proc.stderr.splitlines() if "toy/warm-start/seed0: failed" in x)
+    assert "final evaluation (mean policy) failed, exit 2: dexteach eval: error: " in line
+    assert "checkpoint.pt: not a checkpoint" in line
+    assert not (run / "eval.json").exists() and (run / "done.json").is_file()  # the training stays done
+    (run / "checkpoint.pt").write_bytes(good)
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0 and "1 trials, 0 already done, 1 to run" in proc.stderr
+    assert json.loads((run / "eval.json").read_text())["iteration"] == 2
+
+
 def test_eval_episodes_zero_writes_no_evaluation(tmp_path):
     save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
     spec, out = tmp_path / "noeval.toml", tmp_path / "out"

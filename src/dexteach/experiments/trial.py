@@ -115,8 +115,8 @@ def evaluate_trial(run_dir: Path, episodes: int, threads: int, cwd: str | None =
             if not isinstance(result[policy], dict):
                 log.flush()
                 tail = (out / LOG).read_text(errors="replace").strip().splitlines()[-1:] or [""]
-                raise RuntimeError(f"{out}: final evaluation ({policy} policy) failed, exit {proc.returncode}: "
-                                   f"{tail[0][-300:]}")
+                raise RuntimeError(f"final evaluation ({policy} policy) failed, exit {proc.returncode}: "
+                                   f"{tail[0][-300:]}")  # the runner's line names the trial
     rundir.write_json(out / EVAL, result)
     return result
 
