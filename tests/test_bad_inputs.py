@@ -187,6 +187,10 @@ def test_empty_file_not_filtered_or_exported(cmd, capsys, tmp_path):
 def test_eval_bad_device_and_video(run_dir, capsys):
     one_line(capsys, ["eval", str(run_dir), "--device", "banana"], "banana")
     one_line(capsys, ["eval", str(run_dir), "--video", "/proc/nope.mp4"], "/proc/nope.mp4", "cannot write")
+    # kept policies: none kept, a missing iteration, --kept with --iteration
+    one_line(capsys, ["eval", str(run_dir), "--kept"], "keeps no policies (train with --cfg log.keep_every=N)")
+    one_line(capsys, ["eval", str(run_dir), "--iteration", "1"], "kept no policy at iteration 1; it keeps none")
+    one_line(capsys, ["eval", str(run_dir), "--kept", "--iteration", "1"], "goes without --iteration and --video")
 
 
 def test_nan_weights_checkpoint_refused_by_eval_and_resume(run_dir, capsys, tmp_path):

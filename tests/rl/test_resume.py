@@ -120,6 +120,8 @@ def test_kill_and_resume_matches_uninterrupted(task, tmp_path):
     assert json.loads(kept.stdout) == json.loads(last.stdout)  # the last kept policy is the checkpoint's
     early = json.loads(_cli("eval", str(killed_run), "--episodes", "2", "--iteration", "3").stdout)
     assert early["iteration"] == 3 and json.loads(last.stdout)["iteration"] == total
+    curve = _cli("eval", str(killed_run), "--episodes", "2", "--kept")  # every kept policy, as one call each
+    assert [json.loads(x) for x in curve.stdout.splitlines()] == [early, json.loads(kept.stdout)]
 
 
 # --- run dirs (toy task, in process) -----------------------------------------------------------------------

@@ -339,27 +339,27 @@ class EvalCmd:
     iteration: int | None = None
     """Evaluate the policy kept at this iteration (a run trained with --cfg log.keep_every=N) instead of the
     checkpoint's latest one."""
+    kept: bool = False
+    """Evaluate every policy the run kept (--cfg log.keep_every=N), oldest first, one JSON line each: its frozen
+    learning curve, e.g. to find the best one."""
     deterministic: bool = True
     """Act with the policy's mean; --no-deterministic samples from it, as during training (seeded, so a
     checkpoint evaluates to the same numbers every time)."""
 
     def run(self) -> int:
         """Roll out until `episodes` episodes finish; print mean return, success and normalised return."""
-        import torch
-
-        from dexteach.rl.run import (
-            actor,
-            checkpoint_of,
-            evaluate,
-            kept_policy_of,
-            load_policy,
-            load_run,
-            thread_counts,
-        )
-        from dexteach.threads import num_threads
+        from dexteach.rl.run import checkpoint_of, kept_iterations, kept_policy_of, load_run
 
         cfg, run = load_run(self.run_dir)
-        checkpoint_of(self.run_dir) if self.iteration is None else kept_policy_of(self.run_dir, self.iteration)
+        if self.kept and (self.iteration is not None or self.video is not None):
+            raise DexteachError("--kept evaluates every kept policy: it goes without --iteration and --video")
+        if self.kept:
+            iterations: list[int | None] = list(kept_iterations(self.run_dir))
+            if not iterations:
+                raise DexteachError(f"{self.run_dir} keeps no policies (train with --cfg log.keep_every=N)")
+        else:
+            iterations = [self.iteration]
+            checkpoint_of(self.run_dir) if self.iteration is None else kept_policy_of(self.run_dir, self.iteration)
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
         from dexteach.rl.config import check_device
@@ -367,6 +367,16 @@ class EvalCmd:
         device = check_device(self.device or cfg.device, "--device", available=True)
         if self.video is not None:
             _check_writable(self.video, "--video")
+        for iteration in iterations:  # each as a call of its own would: a fresh env, the same seeds
+            self._evaluate(cfg, run, device, iteration)
+        return 0
+
+    def _evaluate(self, cfg: Any, run: Any, device: str, iteration: int | None) -> None:
+        import torch
+
+        from dexteach.rl.run import actor, evaluate, load_policy, thread_counts
+        from dexteach.threads import num_threads
+
         env = make_env(
             cfg.task,
             min(self.episodes, cfg.num_envs),
@@ -374,7 +384,7 @@ class EvalCmd:
             device=device,
             **run_env_kwargs(cfg.task, cfg.env_kwargs, run.get("task_config")),
         )
-        policy, state = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device, self.iteration)
+        policy, state = load_policy(self.run_dir, cfg, env.obs_dim, env.action_dim, device, iteration)
         act = actor(policy, self.deterministic)
         torch.manual_seed(cfg.seed + EVAL_SEED_OFFSET)  # the sampled policy's draws: the same on every call
         with num_threads(thread_counts(cfg, policy)[1]):  # as the run's rollouts: the same numbers on any machine
@@ -389,11 +399,11 @@ class EvalCmd:
                     "success_rate": result.success_rate,
                     "normalised_return": result.normalised_return,
                 }
-            )
+            ),
+            flush=True,
         )
         if self.video is not None:
             _record_video(env, act, self.video, env.max_episode_steps)
-        return 0
 
 
 @dataclass

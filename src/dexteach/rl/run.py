@@ -78,13 +78,18 @@ def checkpoint_of(run_dir: Path) -> Path:
     return path
 
 
+def kept_iterations(run_dir: Path) -> list[int]:
+    """The iterations whose policy `LogConfig.keep_every` kept in the run dir, in order."""
+    return sorted(int(m[1]) for p in (Path(run_dir) / POLICIES).glob("iteration_*.pt")
+                  if (m := re.fullmatch(r"iteration_(\d+)\.pt", p.name)))
+
+
 def kept_policy_of(run_dir: Path, iteration: int) -> Path:
     """The policy file `LogConfig.keep_every` kept at `iteration`; one line listing the kept ones when absent."""
     path = kept_policy(run_dir, iteration)
     if path.is_file():
         return path
-    kept = sorted(int(m[1]) for p in (run_dir / POLICIES).glob("iteration_*.pt")
-                  if (m := re.fullmatch(r"iteration_(\d+)\.pt", p.name)))
+    kept = kept_iterations(run_dir)
     have = (f"kept: {', '.join(map(str, kept[:8]))}{' ...' if len(kept) > 8 else ''}" if kept
             else "it keeps none (train with --cfg log.keep_every=N)")
     raise DexteachError(f"{run_dir} kept no policy at iteration {iteration}; {have}")
