@@ -359,7 +359,10 @@ class EvalCmd:
                 raise DexteachError(f"{self.run_dir} keeps no policies (train with --cfg log.keep_every=N)")
         else:
             iterations = [self.iteration]
-            checkpoint_of(self.run_dir) if self.iteration is None else kept_policy_of(self.run_dir, self.iteration)
+            if self.iteration is None:  # one line before the env is built when the file is missing
+                checkpoint_of(self.run_dir)
+            else:
+                kept_policy_of(self.run_dir, self.iteration)
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
         from dexteach.rl.config import check_device
