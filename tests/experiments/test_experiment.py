@@ -525,6 +525,12 @@ def test_a_final_evaluation_that_fails_is_reported_in_one_line_and_retried_by_a_
     proc = cli("experiment", "run", spec, "--out", out)
     assert proc.returncode == 0 and "1 trials, 0 already done, 1 to run" in proc.stderr
     assert json.loads((run / "eval.json").read_text())["iteration"] == 2
+    # a done trial without its checkpoint (a result folder in a fresh clone) is left as it is
+    (run / "eval.json").unlink()
+    (run / "checkpoint.pt").unlink()
+    proc = cli("experiment", "run", spec, "--out", out)
+    assert proc.returncode == 0 and "1 trials, 1 already done, 0 to run" in proc.stderr
+    assert not (run / "eval.json").exists()
 
 
 def test_eval_episodes_zero_writes_no_evaluation(tmp_path):

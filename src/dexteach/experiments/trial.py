@@ -70,9 +70,12 @@ def trial_state(run_dir: Path, budget: int) -> str:
 
 
 def eval_due(run_dir: Path, episodes: int) -> bool:
-    """Whether a done trial still needs its final evaluation: none yet, or one of another iteration or size."""
+    """Whether a done trial still needs its final evaluation: none yet, or one of another iteration or size.
+
+    Not without its checkpoint (a committed result folder in a fresh clone: checkpoints are not committed).
+    """
     done = rundir.read_json_or_none(Path(run_dir) / DONE)
-    if episodes <= 0 or done is None:
+    if episodes <= 0 or done is None or not (Path(run_dir) / rundir.CHECKPOINT).is_file():
         return False
     ev = rundir.read_json_or_none(Path(run_dir) / EVAL)
     return not (isinstance(ev, dict) and ev.get("iteration") == done.get("iterations")
