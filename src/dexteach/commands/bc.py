@@ -58,6 +58,7 @@ class BCCmd:
         from dexteach.envs.vec import make_env
         from dexteach.rl.clone import clone, measure
         from dexteach.rl.config import PRESETS, apply_overrides
+        from dexteach.rl.run import EVAL_SEED_OFFSET
 
         if self.episodes < 1:
             raise DexteachError("--episodes must be >= 1")
@@ -73,8 +74,8 @@ class BCCmd:
             base.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default", "backend": "c",
                                **parse_overrides(self.env)}
         apply_overrides(base, parse_overrides(self.cfg))
-        env = make_env(task, min(self.episodes, base.num_envs), seed=self.seed + 10_000, device=base.device,
-                       **base.env_kwargs)
+        env = make_env(task, min(self.episodes, base.num_envs), seed=self.seed + EVAL_SEED_OFFSET,
+                       device=base.device, **base.env_kwargs)
         subtask = None
         if self.subtask != "all":
             if self.subtask not in env.subtasks:

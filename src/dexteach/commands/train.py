@@ -320,10 +320,6 @@ def _record_video(env: Any, policy: Any, path: Path, steps: int) -> None:
     render.write_video(path, render.rollout_frames(env, policy, steps))
 
 
-EVAL_SEED_OFFSET = 10_000
-"""``eval`` seeds its env and the sampled policy's draws with the run's seed plus this (not a training seed)."""
-
-
 @dataclass
 class EvalCmd:
     """Evaluate a run's checkpoint with the deterministic (mean) policy; print a JSON line."""
@@ -377,7 +373,7 @@ class EvalCmd:
     def _evaluate(self, cfg: Any, run: Any, device: str, iteration: int | None) -> None:
         import torch
 
-        from dexteach.rl.run import actor, evaluate, load_policy, thread_counts
+        from dexteach.rl.run import EVAL_SEED_OFFSET, actor, evaluate, load_policy, thread_counts
         from dexteach.threads import num_threads
 
         env = make_env(

@@ -42,7 +42,7 @@ import numpy as np
 from dexteach import rundir
 from dexteach.errors import DexteachError
 from dexteach.experiments.status import load_experiment
-from dexteach.experiments.trial import read_eval, trial_state
+from dexteach.experiments.trial import eval_number, read_eval, trial_state
 from dexteach.plots import legend_with_markers, read_metrics, save_figure
 
 LEVELS = (0.5, 0.8)
@@ -431,11 +431,6 @@ def _it(x: float | None) -> str:
     return "not reached by every seed" if x is None else f"{x:.0f}"
 
 
-def _eval_number(c: Curve, policy: str, key: str) -> float | None:
-    value = (c.evaluation or {}).get(policy, {}).get(key)
-    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
-
-
 def eval_table(groups: list[GroupStats], episodes: int | None) -> list[str]:
     """The final policies' table (markdown lines) of one task; none when no trial has an evaluation."""
     if not any(c.evaluation for g in groups for c in g.curves):
@@ -448,7 +443,7 @@ def eval_table(groups: list[GroupStats], episodes: int | None) -> list[str]:
              "norm. return, sampled | training final success |", "|---|---|---|---|---|---|---|"]
     for g in (g for g in groups if g.curves):  # a group left out (--only) or not finished has no row
         have = [c for c in g.curves if c.evaluation]
-        cells = [_mean_std([_eval_number(c, p, k) for c in have])
+        cells = [_mean_std([eval_number(c.evaluation, p, k) for c in have])
                  for k in ("success_rate", "normalised_return") for p in ("mean", "sampled")]
         lines.append(f"| {g.label} | {len(have)}/{len(g.curves)} | {' | '.join(cells)} | "
                      f"{_mean_std([c.success for c in have])} |")

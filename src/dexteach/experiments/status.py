@@ -12,7 +12,7 @@ from typing import Any
 
 from dexteach import rundir
 from dexteach.errors import DexteachError
-from dexteach.experiments.trial import read_eval, trial_state
+from dexteach.experiments.trial import eval_number, read_eval, trial_state
 
 
 def _plain(value: Any) -> bool:
@@ -50,16 +50,12 @@ def status_rows(out: Path) -> list[dict[str, Any]]:
     for t in load_experiment(out)["trials"]:
         key = f"{t['task']}/{t['group']}/seed{t['seed']}"
         last = rundir.last_row(Path(out) / key) or {}
-        ev = read_eval(Path(out) / key) or {}
+        ev = read_eval(Path(out) / key)
         rows.append({"trial": key, "state": trial_state(Path(out) / key, t["iterations"]),
                      "iteration": last.get("iteration", 0), "budget": t["iterations"],
                      "normalised_return": last.get("normalised_return"), "success_rate": last.get("success_rate"),
-                     **{f"eval_{p}": _number(ev.get(p, {}).get("success_rate")) for p in ("mean", "sampled")}})
+                     **{f"eval_{p}": eval_number(ev, p, "success_rate") for p in ("mean", "sampled")}})
     return rows
-
-
-def _number(value: Any) -> float | None:
-    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def _fmt(value: float | None) -> str:

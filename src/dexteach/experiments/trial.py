@@ -92,6 +92,12 @@ def read_eval(run_dir: Path) -> dict[str, dict[str, Any]] | None:
     return got if len(got) == len(POLICIES) else None
 
 
+def eval_number(ev: dict[str, Any] | None, policy: str, key: str) -> float | None:
+    """One number of `read_eval`'s entries (e.g. ``"sampled", "success_rate"``), or None when absent or not one."""
+    value = (ev or {}).get(policy, {}).get(key)
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
 def evaluate_trial(run_dir: Path, episodes: int, threads: int, cwd: str | None = None) -> dict[str, Any]:
     """Roll the done trial's checkpoint out with each policy (``dexteach eval``, a child each); write eval.json.
 

@@ -111,6 +111,10 @@ def load_policy(run_dir: Path, cfg: TrainConfig, obs_dim: int, action_dim: int,
     return policy, state
 
 
+EVAL_SEED_OFFSET = 10_000
+"""Evaluations (``eval``, ``bc``) seed their env and sampled draws with the run's seed plus this: episodes that
+no training seed produced."""
+
 SMALL_ACTOR = 1_000_000
 """Actors with fewer parameters run on one torch thread by default (BENCHMARKS.md "Shared cores")."""
 
