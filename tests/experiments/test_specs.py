@@ -13,7 +13,7 @@ from dexteach.experiments.spec import load_spec
 SPECS = Path(__file__).resolve().parents[2] / "experiments"
 
 
-@pytest.mark.parametrize("fig, trials", [(5, 15), (6, 15), (7, 15), (8, 15), (9, 20), (10, 40), (11, 12), (12, 20)])
+@pytest.mark.parametrize("fig, trials", [(5, 15), (6, 15), (7, 15), (8, 15), (9, 25), (10, 40), (11, 12), (12, 20)])
 @pytest.mark.parametrize("preset", ["small", "thesis"])
 def test_spec_validates_and_cites_its_figure(fig, trials, preset):
     path = SPECS / f"fig{fig}.toml"
@@ -27,11 +27,11 @@ def test_spec_validates_and_cites_its_figure(fig, trials, preset):
     assert {t.num_envs for t in spec.trials} == ({64} if preset == "small" else {512})
 
 
-@pytest.mark.parametrize("fig", range(5, 13))
-def test_prepare_commands_parse_as_dexteach_commands(fig):
+@pytest.mark.parametrize("name", [f"fig{n}" for n in range(5, 13)] + ["fig8-expert"])
+def test_prepare_commands_parse_as_dexteach_commands(name):
     import importlib
 
-    spec = load_spec(SPECS / f"fig{fig}.toml")
+    spec = load_spec(SPECS / f"{name}.toml")
     for step in spec.prepare:
         argv = shlex.split(step.run.replace("{task}", spec.tasks[0]).replace("{creates}", "x.hdf5"))
         words, rest = _resolve(argv)
@@ -141,3 +141,25 @@ def test_fig6_variants_are_fig6_with_one_override(name, key, value):
     assert all(t.cfg == {**b.cfg, key: value} for t, b in zip(variant.trials, base.trials, strict=True))
     assert [(t.iterations, t.num_envs, t.demos) for t in variant.trials] == [
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
+
+
+def test_fig9_residual_arm_is_the_warm_start_with_the_residual_std():
+    trials = {t.group: t for t in load_spec(SPECS / "fig9.toml").trials if t.seed == 0}
+    whole, res = trials["warm_whole"], trials["warm_whole_residual"]
+    assert (res.method, res.demos, res.iterations) == (whole.method, whole.demos, whole.iterations)
+    assert res.cfg == {**whole.cfg, "bc.std": "residual"}
+
+
+def test_fig8_expert_is_fig8_on_expert_demos_plus_a_residual_std_arm():
+    base, expert = load_spec(SPECS / "fig8.toml"), load_spec(SPECS / "fig8-expert.toml")
+    assert (SPECS / "fig8-expert.toml").read_text().startswith("# Fig. 8 ")
+    assert [t.key for t in expert.trials][: len(base.trials)] == [t.key for t in base.trials]
+    assert list(expert.groups) == ["ppo", "warm-start", "ibc-rl", "warm-start-residual"]
+    for t, b in zip(expert.trials, base.trials, strict=False):
+        assert (t.cfg, t.iterations, t.num_envs) == (b.cfg, b.iterations, b.num_envs)
+        assert t.demos == (None if t.method == "ppo" else "experiments/demos/expert_swing_cup.hdf5")
+    res = [t for t in expert.trials if t.group == "warm-start-residual"]
+    assert len(res) == 5 and all(t.cfg == {"bc.std": "residual"} and t.method == "warm-start" for t in res)
+    (step,) = expert.prepare
+    assert step.needs == "docs/results/fig8-small-default/{task}/ppo/seed4/checkpoint.pt"
+    assert "--expert docs/results/fig8-small-default/{task}/ppo/seed4 --expert-actions mean" in step.run
