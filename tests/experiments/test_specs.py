@@ -13,7 +13,7 @@ from dexteach.experiments.spec import load_spec
 SPECS = Path(__file__).resolve().parents[2] / "experiments"
 
 
-@pytest.mark.parametrize("fig, trials", [(5, 15), (6, 15), (7, 15), (8, 15), (9, 25), (10, 40), (11, 12), (12, 20)])
+@pytest.mark.parametrize("fig, trials", [(5, 15), (6, 15), (7, 15), (8, 15), (9, 30), (10, 40), (11, 12), (12, 20)])
 @pytest.mark.parametrize("preset", ["small", "thesis"])
 def test_spec_validates_and_cites_its_figure(fig, trials, preset):
     path = SPECS / f"fig{fig}.toml"
@@ -148,6 +148,9 @@ def test_fig9_residual_arm_is_the_warm_start_with_the_residual_std():
     whole, res = trials["warm_whole"], trials["warm_whole_residual"]
     assert (res.method, res.demos, res.iterations) == (whole.method, whole.demos, whole.iterations)
     assert res.cfg == {**whole.cfg, "bc.std": "residual"}
+    aux = trials["warm_whole_residual_aux"]
+    assert (aux.method, aux.demos, aux.iterations) == (whole.method, whole.demos, whole.iterations)
+    assert aux.cfg == {**res.cfg, "bc.aux_weight": 10.0, "bc.aux_decay": 0.999}
 
 
 def test_fig8_expert_is_fig8_on_expert_demos_plus_a_residual_std_arm():
