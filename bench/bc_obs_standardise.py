@@ -1,14 +1,20 @@
-"""Does standardising the actor's observations change what a clone does? (issue 21: "observation scales")
+"""Does standardising or masking the actor's observations change what a clone does? (issue 21: "observation
+scales", "keyed on the wrong thing")
 
     python bench/bc_obs_standardise.py experiments/demos/grasp_and_place.hdf5 --mode standardise -- \
         --episodes 8 --epochs 10 --filter thesis --cfg bc.std=residual --seed 3
+    python bench/bc_obs_standardise.py experiments/demos/grasp_and_place.hdf5 --mode mask \
+        --blocks right/last_actions,left/last_actions -- --episodes 8 --epochs 10 --seed 3
 
 Runs ``dexteach bc`` (every option after ``--`` is its own) with the actor and critic MLPs led by a fixed layer
 that maps each observation component to (x - mean) / max(std, floor), mean and std over the demo file's
-observations. ``--mode raw`` runs the command unchanged (the control: its rows equal ``dexteach bc``'s). The
-policy has no observation normaliser of its own (neither has Bi-DexHands' PPO); this measures whether one would
-let the clone follow its demos, before building one into the actor. A diagnostic: the layer lives only in this
-process, so nothing it trains can be saved or resumed.
+observations. ``--mode mask`` instead zeroes the named observation blocks (``BimanualTask.obs_slice`` names, e.g.
+the last actions that let a clone copy its previous action: the "copycat" problem of behavioural cloning from
+observation histories) in training and rollout. ``--mode raw`` runs the command unchanged (the control: its
+rows equal ``dexteach bc``'s). The policy has no observation normaliser of its own (neither has Bi-DexHands'
+PPO); this measures whether one, or a narrower actor input, would let the clone follow its demos, before
+building either into the actor. A diagnostic: the layer lives only in this process, so nothing it trains can be
+saved or resumed.
 """
 
 from __future__ import annotations
@@ -23,6 +29,30 @@ from torch import nn
 
 import dexteach.rl.actor_critic as actor_critic
 from dexteach.cli import main as dexteach_main
+
+
+class Mask(nn.Module):
+    """x with the given columns zeroed."""
+
+    def __init__(self, width: int, columns: list[int]):
+        super().__init__()
+        keep = torch.ones(width)
+        keep[columns] = 0.0
+        self.register_buffer("keep", keep)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.keep
+
+
+def block_columns(path: str, blocks: list[str]) -> tuple[int, list[int]]:
+    """The observation width of the demo file's task and the columns of the named blocks."""
+    from dexteach.demos.dataset import load_demos
+    from dexteach.tasks import make_vec
+
+    env = make_vec(load_demos(path.partition(":")[0]).task, 1)
+    width = env.obs_plan.slices[-1].stop
+    columns = [c for b in blocks for c in range(*env.obs_slice(b).indices(width))]
+    return width, columns
 
 
 class Standardise(nn.Module):
@@ -51,13 +81,23 @@ def demo_stats(path: str, floor: float) -> tuple[np.ndarray, np.ndarray]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("demos")
-    parser.add_argument("--mode", choices=("raw", "standardise"), default="standardise")
+    parser.add_argument("--mode", choices=("raw", "standardise", "mask"), default="standardise")
+    parser.add_argument("--blocks", default="right/last_actions,left/last_actions",
+                        help="comma-separated observation blocks that --mode mask zeroes")
     parser.add_argument("--floor", type=float, default=0.05, help="lower bound of each component's std")
     args, rest = parser.parse_known_args()
     rest = [a for a in rest if a != "--"]
+    plain = actor_critic.mlp
+    if args.mode == "mask":
+        width, columns = block_columns(args.demos, args.blocks.split(","))
+
+        def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str) -> nn.Sequential:
+            net = plain(in_dim, hidden, out_dim, activation)
+            return nn.Sequential(Mask(width, columns), *net) if in_dim == width else net
+
+        actor_critic.mlp = mlp
     if args.mode == "standardise":
         mean, std = demo_stats(args.demos, args.floor)
-        plain = actor_critic.mlp
 
         def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str) -> nn.Sequential:
             net = plain(in_dim, hidden, out_dim, activation)

@@ -21,6 +21,8 @@ def door_demos(tmp_path_factory):
 
 
 def test_bc_prints_the_table_with_demos_beside_the_clone(door_demos, tmp_path):
+    from dexteach.demos.dataset import load_demos
+
     r = _cli("bc", str(door_demos), "--epochs", "0", "2", "--filter", "thesis", "none", "--episodes", "2",
              "--cfg", "bc.std=residual", "--out", str(tmp_path / "out"))
     assert r.returncode == 0, r.stderr
@@ -37,6 +39,12 @@ def test_bc_prints_the_table_with_demos_beside_the_clone(door_demos, tmp_path):
     assert rows[("none", 2, "mean")]["std"] < 0.8
     assert rows[("none", 0, "mean")]["changed_share"] == 0.0 < rows[("thesis", 0, "mean")]["changed_share"]
     assert all(x["episodes"] == 2 for x in result["rows"])
+    # success at any step (the reference's latched success) includes success at the end
+    assert all(0.0 <= x["success_rate"] <= x["success_any_rate"] <= 1.0 for x in result["rows"])
+    demos = load_demos(door_demos)
+    assert result["demo"]["success_any_rate"] == pytest.approx(sum(ep.success.any() for ep in demos.episodes) / 2)
+    assert result["demo"]["success_end_rate"] == pytest.approx(sum(ep.success[-1] for ep in demos.episodes) / 2)
+    assert "success end / any" in lines[2]
 
 
 def test_bc_bad_input_is_one_line(door_demos, tmp_path):

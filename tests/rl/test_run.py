@@ -95,6 +95,34 @@ def test_evaluate_takes_each_envs_first_episodes_not_the_fastest(episodes, retur
     assert got.normalised_return == pytest.approx(sum(r / n for r, n in zip(returns, lengths, strict=True)) / episodes)
 
 
+class _Scripted:
+    """Two envs with 3-step episodes and a success pattern per env and episode (row: steps 1-3)."""
+
+    num_envs, device, max_episode_steps, reward_range = 2, torch.device("cpu"), 3, (0.0, 1.0)
+    pattern = {0: [[False, True, False], [False, False, False]], 1: [[False, False, True]]}
+
+    def reset(self):
+        self.t, self.ep = 0, 0
+        return torch.zeros(2, 1)
+
+    def step(self, actions):
+        t, ep = self.t, self.ep
+        self.t = (t + 1) % 3
+        self.ep += self.t == 0
+        rows = [self.pattern[i][min(ep, len(self.pattern[i]) - 1)] for i in range(2)]
+        success = torch.tensor([rows[0][t], rows[1][t]])
+        return (torch.zeros(2, 1), torch.zeros(2), torch.full((2,), t == 2), torch.zeros(2, dtype=torch.bool),
+                {"success": success})
+
+
+def test_evaluate_counts_success_at_the_end_and_at_any_step():
+    """Env 0: success at step 2 then lost (end 0, any 1), then an episode without (0, 0: the latch is cleared at
+    the reset); env 1: success at its last step (1, 1). 3 episodes: env 0 gives two, env 1 one."""
+    got = evaluate(_Scripted(), lambda o: torch.zeros(o.shape[0], 1), episodes=3)
+    assert got.successes == [0.0, 0.0, 1.0] and got.successes_any == [1.0, 0.0, 1.0]
+    assert got.success_rate == pytest.approx(1 / 3) and got.success_any_rate == pytest.approx(2 / 3)
+
+
 def test_evaluate_a_real_task():
     from dexteach import make_vec
 

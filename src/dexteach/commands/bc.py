@@ -5,7 +5,10 @@ For each filter setting and each epoch count n_e the demos are prepared exactly 
 (`dexteach.rl.clone.clone`: same preset, actor, optimiser, std option, seed and subtask selection), and the clone's
 mean policy and sampled policy (what rollouts use) are rolled over ``--episodes`` episodes of the task's reset
 distribution. The table puts the demos' own success and normalised return beside the clone's, as robomimic's
-tables put a dataset beside its policies. ``--out DIR`` also writes the table (``bc.md``) and the rows (``bc.json``).
+tables put a dataset beside its policies. Success is given twice, "end / any": at the episode's last step (what
+the training metrics count) and at any step (the reference's latched success, and how a recorded demo is judged:
+the scripted teachers stop a little after their success, so a demo has no "end" the clone could be held to).
+``--out DIR`` also writes the table (``bc.md``) and the rows (``bc.json``).
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ class BCCmd:
                     rows.append({"filter": method, "changed_share": info["changed_share"], "epochs": n_e,
                                  "pairs": stats["pairs"], "loss_after": stats.get("loss_after"),
                                  "std": float(policy.std().detach().mean()), "policy": s.policy, "episodes": s.episodes,
-                                 "success_rate": s.success_rate, "mean_return": s.mean_return,
+                                 "success_rate": s.success_rate, "success_any_rate": s.success_any_rate,
+                                 "mean_return": s.mean_return,
                                  "normalised_return": s.normalised_return})
         assert demo_row is not None
         result = {"task": task, "demos": self.demos, "preset": self.preset, "subtask": self.subtask,
@@ -124,6 +128,9 @@ def _demo_scores(demos: Any, reward_range: tuple[float, float], subtask: int | N
         returns = np.array([float(ep.rewards[m].sum()) for ep, m in zip(episodes, masks, strict=True)])
         lengths = np.array([float(m.sum()) for m in masks])
         success = float(np.mean([bool(ep.succeeded) for ep in episodes]))
+        steps = [np.asarray(ep.success, bool) for ep in episodes]
+        success_end = float(np.mean([bool(x[-1]) if len(x) else False for x in steps]))
+        success_any = float(np.mean([bool(x.any()) for x in steps]))
     else:  # an npz: per-episode sums over every demo, rewards only where it has them
         parts = range(max(1, len(demos.subtasks))) if subtask is None else [subtask]
         lengths = sum(np.asarray(demos.subtask_lengths(j), dtype=float) for j in parts)
@@ -131,8 +138,9 @@ def _demo_scores(demos: Any, reward_range: tuple[float, float], subtask: int | N
             returns = sum(np.asarray(demos.subtask_returns(j), dtype=float) for j in parts)
         except DexteachError:
             returns = None
-        success = None
-    return {"episodes": int(demos.num_episodes), "success_rate": success,
+        success = success_end = success_any = None
+    return {"episodes": int(demos.num_episodes), "success_rate": success, "success_end_rate": success_end,
+            "success_any_rate": success_any,
             "mean_return": None if returns is None else float(np.mean(returns)),
             "normalised_return": None if returns is None else normalised_return(returns, lengths, reward_range)}
 
@@ -141,15 +149,20 @@ def _fmt(v: float | None, spec: str = ".2f") -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _pair(end: float | None, any_step: float | None) -> str:
+    return f"{_fmt(end)} / {_fmt(any_step)}"
+
+
 def render_table(result: dict[str, Any]) -> str:
     """The markdown table: the demos' row, then one row per filter and n_e with the mean and sampled policy."""
     d = result["demo"]
     lines = [f"BC on {result['demos']} ({result['task']}, {result['subtask']} pairs, preset {result['preset']}, "
              f"seed {result['seed']}" + (f", {' '.join(result['cfg'])}" if result["cfg"] else "") + ")", "",
-             "| source | filter | n_e | BC loss | std | mean policy: success | normalised return | "
-             "sampled policy: success | normalised return |",
+             "| source | filter | n_e | BC loss | std | mean policy: success end / any | normalised return | "
+             "sampled policy: success end / any | normalised return |",
              "|---|---|---|---|---|---|---|---|---|",
-             f"| demos ({d['episodes']}) | - | - | - | - | {_fmt(d['success_rate'])} | "
+             f"| demos ({d['episodes']}) | - | - | - | - | "
+             f"{_pair(d.get('success_end_rate'), d.get('success_any_rate'))} | "
              f"{_fmt(d['normalised_return'], '.3f')} | - | - |"]
     by_key: dict[tuple[str, int], dict[str, dict[str, Any]]] = {}
     for r in result["rows"]:
@@ -157,9 +170,11 @@ def render_table(result: dict[str, Any]) -> str:
     for (method, n_e), pol in by_key.items():
         m, s = pol["mean"], pol["sampled"]
         lines.append(f"| clone | {method} ({m['changed_share']:.0%} changed) | {n_e} | {_fmt(m['loss_after'], '.4f')} "
-                     f"| {m['std']:.3f} | {m['success_rate']:.2f} | {_fmt(m['normalised_return'], '.3f')} | "
-                     f"{s['success_rate']:.2f} | {_fmt(s['normalised_return'], '.3f')} |")
+                     f"| {m['std']:.3f} | {_pair(m['success_rate'], m.get('success_any_rate'))} | "
+                     f"{_fmt(m['normalised_return'], '.3f')} | {_pair(s['success_rate'], s.get('success_any_rate'))} | "
+                     f"{_fmt(s['normalised_return'], '.3f')} |")
     episodes = result["rows"][0]["episodes"] if result["rows"] else 0
-    lines += ["", f"{episodes} episodes per policy; normalised return = (mean per-step reward - lo) / (hi - lo) over "
+    lines += ["", f"{episodes} episodes per policy; success at the episode's last step / at any step (the "
+              "reference's latched success); normalised return = (mean per-step reward - lo) / (hi - lo) over "
               "the task's reward range."]
     return "\n".join(lines)

@@ -396,6 +396,7 @@ class EvalCmd:
                     "policy": "mean" if self.deterministic else "sampled",
                     "mean_return": result.mean_return,
                     "success_rate": result.success_rate,
+                    "success_any_rate": result.success_any_rate,
                     "normalised_return": result.normalised_return,
                 }
             ),

@@ -37,13 +37,14 @@ def clone(cfg: TrainConfig, env: VecEnv, demos: DemoData, subtask: int | None, e
 
 @dataclass
 class Score:
-    """Success rate, mean return and normalised return of one policy over `episodes` episodes."""
+    """Success rate (at the episode's end, and at any step), mean return and normalised return of one policy."""
 
     policy: str
     episodes: int
     success_rate: float
     mean_return: float
     normalised_return: float | None
+    success_any_rate: float
 
 
 def measure(env: VecEnv, policy: ActorCritic, episodes: int) -> list[Score]:
@@ -51,5 +52,5 @@ def measure(env: VecEnv, policy: ActorCritic, episodes: int) -> list[Score]:
     out = []
     for name, deterministic in (("mean", True), ("sampled", False)):
         ev = evaluate(env, actor(policy, deterministic), episodes)
-        out.append(Score(name, ev.episodes, ev.success_rate, ev.mean_return, ev.normalised_return))
+        out.append(Score(name, ev.episodes, ev.success_rate, ev.mean_return, ev.normalised_return, ev.success_any_rate))
     return out

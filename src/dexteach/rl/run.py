@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NotRequired, TypedDict
 
@@ -158,12 +158,18 @@ def normalised_return(returns: Sequence[float], lengths: Sequence[float],
 
 @dataclass
 class Evaluation:
-    """What `evaluate` saw: per finished episode its return, length and success, and their summaries."""
+    """What `evaluate` saw: per finished episode its return, length and success, and their summaries.
+
+    Two successes per episode: ``successes`` (``info["success"]`` at its last step, what the training metrics
+    count) and ``successes_any`` (at any of its steps: the reference's latched ``successes`` buffer, which Bi-DexHands
+    sets once the criterion holds and clears only at a reset, and how a recorded demo's ``succeeded`` is judged).
+    """
 
     returns: list[float]
     lengths: list[float]
     successes: list[float]
     normalised_return: float | None
+    successes_any: list[float] = field(default_factory=list)
 
     @property
     def episodes(self) -> int:
@@ -180,6 +186,11 @@ class Evaluation:
         """Share of episodes whose last step had ``info["success"]`` (0 without episodes)."""
         return sum(self.successes) / max(len(self.successes), 1)
 
+    @property
+    def success_any_rate(self) -> float:
+        """Share of episodes with ``info["success"]`` at some step (the reference's latched success; 0 without)."""
+        return sum(self.successes_any) / max(len(self.successes_any), 1)
+
 
 def evaluate(env: VecEnv, act: Act, episodes: int) -> Evaluation:
     """Roll `act` in `env` from a reset until `episodes` episodes finish (at most 100 episode lengths).
@@ -192,24 +203,27 @@ def evaluate(env: VecEnv, act: Act, episodes: int) -> Evaluation:
     quota = torch.full((n,), episodes // n, dtype=torch.long, device=env.device)
     quota[: episodes % n] += 1
     taken = torch.zeros(n, dtype=torch.long, device=env.device)
-    per_env: list[list[tuple[float, float, float]]] = [[] for _ in range(n)]
+    per_env: list[list[tuple[float, float, float, float]]] = [[] for _ in range(n)]
     ep_ret = torch.zeros(n, device=env.device)
     ep_len = torch.zeros(n, device=env.device)
+    ever = torch.zeros(n, dtype=torch.bool, device=env.device)
     obs = env.reset()
     with torch.inference_mode():
         for _ in range(100 * env.max_episode_steps):
             obs, rew, term, trunc, info = env.step(act(obs))
             ep_ret, ep_len, done = ep_ret + rew, ep_len + 1, term | trunc
+            ever = ever | info["success"].bool()
             if bool(done.any()):
                 keep = done & (taken < quota)
-                for i, ret, length, ok in zip(keep.nonzero().flatten().tolist(), ep_ret[keep].tolist(),
-                                              ep_len[keep].tolist(), info["success"][keep].float().tolist(),
-                                              strict=True):
-                    per_env[i].append((ret, length, ok))
+                for i, ret, length, ok, any_ok in zip(keep.nonzero().flatten().tolist(), ep_ret[keep].tolist(),
+                                                      ep_len[keep].tolist(), info["success"][keep].float().tolist(),
+                                                      ever[keep].float().tolist(), strict=True):
+                    per_env[i].append((ret, length, ok, any_ok))
                 taken += keep.long()
                 ep_ret, ep_len = ep_ret.masked_fill(done, 0.0), ep_len.masked_fill(done, 0.0)
+                ever = ever & ~done
                 if bool((taken >= quota).all()):
                     break
     rows = [row for env_rows in per_env for row in env_rows]
-    rets, lens, succ = ([r[k] for r in rows] for k in range(3))
-    return Evaluation(rets, lens, succ, normalised_return(rets, lens, env.reward_range))
+    rets, lens, succ, succ_any = ([r[k] for r in rows] for k in range(4))
+    return Evaluation(rets, lens, succ, normalised_return(rets, lens, env.reward_range), succ_any)
