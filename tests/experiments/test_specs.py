@@ -143,6 +143,15 @@ def test_fig6_variants_are_fig6_with_one_override(name, key, value):
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
 
 
+def test_fig7_aux_is_fig7_with_the_bc_term():
+    base, variant = load_spec(SPECS / "fig7.toml"), load_spec(SPECS / "fig7-aux.toml")
+    assert [t.key for t in variant.trials] == [t.key for t in base.trials]
+    assert all(t.cfg == {**b.cfg, "bc.aux_weight": 10.0, "bc.aux_decay": 0.999}
+               for t, b in zip(variant.trials, base.trials, strict=True))
+    assert [(t.iterations, t.num_envs, t.demos) for t in variant.trials] == [
+        (t.iterations, t.num_envs, t.demos) for t in base.trials]
+
+
 def test_fig9_residual_arm_is_the_warm_start_with_the_residual_std():
     trials = {t.group: t for t in load_spec(SPECS / "fig9.toml").trials if t.seed == 0}
     whole, res = trials["warm_whole"], trials["warm_whole_residual"]
