@@ -143,8 +143,9 @@ def test_fig6_variants_are_fig6_with_one_override(name, key, value):
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
 
 
-def test_fig7_aux_is_fig7_with_the_bc_term():
-    base, variant = load_spec(SPECS / "fig7.toml"), load_spec(SPECS / "fig7-aux.toml")
+@pytest.mark.parametrize("base_name", ["fig6", "fig7"])
+def test_aux_variants_are_their_figure_with_the_bc_term(base_name):
+    base, variant = load_spec(SPECS / f"{base_name}.toml"), load_spec(SPECS / f"{base_name}-aux.toml")
     assert [t.key for t in variant.trials] == [t.key for t in base.trials]
     assert all(t.cfg == {**b.cfg, "bc.aux_weight": 10.0, "bc.aux_decay": 0.999}
                for t, b in zip(variant.trials, base.trials, strict=True))
