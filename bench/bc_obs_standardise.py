@@ -78,6 +78,17 @@ def demo_stats(path: str, floor: float) -> tuple[np.ndarray, np.ndarray]:
     return obs.mean(0), np.maximum(obs.std(0), floor)
 
 
+def lead_with(layer, width: int) -> None:
+    """Make every MLP whose input is `width` wide (actor and critic) start with a fresh ``layer()``."""
+    plain = actor_critic.mlp
+
+    def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str) -> nn.Sequential:
+        net = plain(in_dim, hidden, out_dim, activation)
+        return nn.Sequential(layer(), *net) if in_dim == width else net
+
+    actor_critic.mlp = mlp  # the orthogonal init touches only the Linear layers
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("demos")
@@ -87,23 +98,15 @@ def main() -> int:
     parser.add_argument("--floor", type=float, default=0.05, help="lower bound of each component's std")
     args, rest = parser.parse_known_args()
     rest = [a for a in rest if a != "--"]
-    plain = actor_critic.mlp
     if args.mode == "mask":
-        width, columns = block_columns(args.demos, args.blocks.split(","))
-
-        def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str) -> nn.Sequential:
-            net = plain(in_dim, hidden, out_dim, activation)
-            return nn.Sequential(Mask(width, columns), *net) if in_dim == width else net
-
-        actor_critic.mlp = mlp
+        try:
+            width, columns = block_columns(args.demos, args.blocks.split(","))
+        except KeyError as e:
+            parser.error(str(e.args[0]))
+        lead_with(lambda: Mask(width, columns), width)
     if args.mode == "standardise":
         mean, std = demo_stats(args.demos, args.floor)
-
-        def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str) -> nn.Sequential:
-            net = plain(in_dim, hidden, out_dim, activation)
-            return nn.Sequential(Standardise(mean, std), *net) if in_dim == len(mean) else net
-
-        actor_critic.mlp = mlp  # the orthogonal init touches only the Linear layers
+        lead_with(lambda: Standardise(mean, std), len(mean))
     return dexteach_main(["bc", args.demos, *rest])
 
 
