@@ -233,3 +233,44 @@ def test_linear_schedule_anneals_the_learning_rate_over_the_budget(cfg_factory):
     cfg.ppo.schedule = "fixed"
     fixed = Trainer(cfg, ToyVecEnv(4))
     assert [fixed.iterate()["losses"]["learning_rate"] for _ in range(2)] == pytest.approx([1e-3, 1e-3])
+
+
+class _SucceedAtStep3Env(ToyVecEnv):
+    """Success holds at step 3 of every episode of envs 0 and 1, and at the last step (10) of env 2's only."""
+
+    def step(self, actions):
+        t_next = self.t + 1
+        obs, rew, term, trunc, info = super().step(actions)
+        env = torch.arange(self.num_envs)
+        info["success"] = ((t_next == 3) & (env < 2)) | ((t_next == 10) & (env == 2))
+        return obs, rew, term, trunc, info
+
+
+def test_training_counts_success_at_the_end_and_at_any_step(cfg_factory, tmp_path):
+    cfg = cfg_factory("ppo", num_envs=4)
+    cfg.ppo.num_steps = 20  # two 10-step episodes per env and iteration
+    cfg.log.save_interval = 1
+    tr = Trainer(cfg, _SucceedAtStep3Env(4, max_episode_steps=10, grab_radius=0.0), run_dir=tmp_path / "r")
+    tr.train(1)
+    m = [json.loads(x) for x in (tmp_path / "r" / "metrics.jsonl").read_text().splitlines() if "losses" in x][-1]
+    # 8 episodes: env 2's two end in success; envs 0 and 1's four succeeded at step 3 only (Bi-DexHands' latch)
+    assert m["episodes"] == 8
+    assert m["success_rate"] == pytest.approx(2 / 8) and m["success_any_rate"] == pytest.approx(6 / 8)
+    assert sum(tr.state_dict()["episodes"][4]) == 6.0
+
+
+def test_success_at_any_step_survives_a_checkpoint_mid_episode(cfg_factory, tmp_path):
+    def make(run_dir):
+        cfg = cfg_factory("ppo", num_envs=4)
+        cfg.ppo.num_steps = 5  # a checkpoint after step 5: envs 0 and 1 have latched their step-3 success
+        cfg.log.save_interval = 1
+        return Trainer(cfg, _SucceedAtStep3Env(4, max_episode_steps=10, grab_radius=0.0), run_dir=run_dir)
+
+    first = make(tmp_path / "r")
+    first.train(1)
+    assert first.state_dict()["ep_acc"][3].tolist() == [True, True, False, False]
+    resumed = make(tmp_path / "r")
+    resumed.load(tmp_path / "r" / "checkpoint.pt")
+    m = resumed.iterate()  # steps 6-10: the first episodes end, the latch came from the checkpoint
+    assert m["episodes"] == 4 and m["success_any_rate"] == pytest.approx(3 / 4)
+    assert m["success_rate"] == pytest.approx(1 / 4)

@@ -21,7 +21,7 @@ from typing import Any
 from dexteach import rundir
 from dexteach.console.paths import relative
 
-CURVE_KEYS = ("iteration", "env_steps", "normalised_return", "success_rate", "subtask_done_rate",
+CURVE_KEYS = ("iteration", "env_steps", "normalised_return", "success_rate", "success_any_rate", "subtask_done_rate",
               "mean_episode_return", "r_bar", "subtask", "r_u")
 EVENT_KEYS = ("iteration", "event", "reason", "subtask", "name", "epochs", "pairs", "thresholds", "measures")
 COMMAND_EVENTS = frozenset({"command", "command_rejected", "command_dropped", "command_merged"})  # the teacher's rows

@@ -9,8 +9,9 @@ iteration), PPO update, plug-ins (`dexteach.rl.schedule`), one metrics line, a c
 returns, R_e); ``r_bar`` is the same value but only once R_e holds N returns (None before), which is what the
 schedule uses; ``normalised_return`` is `dexteach.rl.run.normalised_return` of the episodes in R_e (as
 ``eval`` reports it); ``success_rate`` is the share of those episodes whose last step had
-``info["success"]``; ``subtask_done_rate`` the share in which ``info["subtask_done"]`` (the first subtask's
-predicate) held at some step, what the curriculum's ``switch_on="completion"`` compares. A checkpoint holds
+``info["success"]`` and ``success_any_rate`` the share in which it held at any step (Bi-DexHands' latched
+count, what ``eval`` also reports); ``subtask_done_rate`` the share in which ``info["subtask_done"]`` (the first
+subtask's predicate) held at some step, what the curriculum's ``switch_on="completion"`` compares. A checkpoint holds
 everything needed to continue bit-exactly: networks, optimisers, lr, plug-in state, R_e, RNG states, the last
 observation, the device episode accumulators and ``env.get_state()``.
 The env is anything with the `dexteach.vec_env.VecEnv` protocol; demo files a teacher adds are read by the
@@ -137,10 +138,12 @@ class Trainer:
         self.ep_lengths: deque[float] = deque(maxlen=win)
         self.ep_success: deque[float] = deque(maxlen=win)
         self.ep_subtask_done: deque[float] = deque(maxlen=win)  # 1.0: the episode completed the first subtask
+        self.ep_success_any: deque[float] = deque(maxlen=win)  # 1.0: success held at some step of the episode
         self._obs: torch.Tensor | None = None
         self._ep_ret = torch.zeros(env.num_envs, device=self.device)
         self._ep_len = torch.zeros(env.num_envs, device=self.device)
         self._ep_done_sub = torch.zeros(env.num_envs, dtype=torch.bool, device=self.device)
+        self._ep_succ_any = torch.zeros(env.num_envs, dtype=torch.bool, device=self.device)
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.inbox = CommandInbox(self.run_dir)
         self.stop_request: tuple[str, int] | None = None  # (why, signal number) of `request_stop`
@@ -326,6 +329,7 @@ class Trainer:
         dones = torch.zeros(T, n, dtype=torch.bool, device=self.device)
         succ = torch.zeros(T, n, dtype=torch.bool, device=self.device)
         sub_done = torch.zeros(T, n, dtype=torch.bool, device=self.device)
+        succ_any = torch.zeros(T, n, dtype=torch.bool, device=self.device)
         terms: dict[str, torch.Tensor] = {}
         obs = self._obs
         with torch.inference_mode():
@@ -342,9 +346,12 @@ class Trainer:
                 if "subtask_done" in info:  # the first subtask's predicate held at some step of the episode
                     self._ep_done_sub |= info["subtask_done"]
                 sub_done[t] = self._ep_done_sub
+                self._ep_succ_any |= succ[t]
+                succ_any[t] = self._ep_succ_any
                 self._ep_ret.masked_fill_(done, 0.0)
                 self._ep_len.masked_fill_(done, 0.0)
                 self._ep_done_sub.masked_fill_(done, False)
+                self._ep_succ_any.masked_fill_(done, False)
                 for k, v in info.get("reward_terms", {}).items():
                     terms[k] = terms.get(k, 0.0) + v.sum()
             ppo.compute_returns(obs)
@@ -355,6 +362,7 @@ class Trainer:
             "lengths": lens.cpu()[mask].tolist(),
             "success": succ.cpu()[mask].float().tolist(),
             "subtask_done": sub_done.cpu()[mask].float().tolist(),
+            "success_any": succ_any.cpu()[mask].float().tolist(),
             "terms": {k: float(v) / (T * n) for k, v in terms.items()},
         }
 
@@ -363,6 +371,7 @@ class Trainer:
         self.ep_lengths.extend(roll["lengths"])
         self.ep_success.extend(roll["success"])
         self.ep_subtask_done.extend(roll["subtask_done"])
+        self.ep_success_any.extend(roll["success_any"])
         have = len(self.ep_returns)
         mean_ret = float(np.mean(self.ep_returns)) if have else None
         steps = self.cfg.ppo.num_steps * self.env.num_envs
@@ -373,6 +382,7 @@ class Trainer:
             "r_bar": mean_ret if have >= self.cfg.episode_window else None,
             "normalised_return": normalised_return(self.ep_returns, self.ep_lengths, self.env.reward_range),
             "success_rate": float(np.mean(self.ep_success)) if have else None,
+            "success_any_rate": float(np.mean(self.ep_success_any)) if self.ep_success_any else None,
             "subtask_done_rate": float(np.mean(self.ep_subtask_done)) if have else None,
             "episodes": len(roll["returns"]),
             "subtask": self.subtask,
@@ -561,11 +571,12 @@ class Trainer:
             "bc": self.bc.state_dict(),
             "plugins": {p.name: p.state_dict() for p in self.plugins},
             "episodes": [list(self.ep_returns), list(self.ep_lengths), list(self.ep_success),
-                         list(self.ep_subtask_done)],
+                         list(self.ep_subtask_done), list(self.ep_success_any)],
             "rng": runio.rng_state(),
             "env": env_state,
             "obs": self._obs,
-            "ep_acc": [self._ep_ret.clone(), self._ep_len.clone(), self._ep_done_sub.clone()],
+            "ep_acc": [self._ep_ret.clone(), self._ep_len.clone(), self._ep_done_sub.clone(),
+                       self._ep_succ_any.clone()],
             "added_demos": list(self.added_demo_paths),
             "critic_warmup_left": self.critic_warmup_left,
             "aux": None if self.aux_scope is None else [self.aux_scope[0], self.aux_scope[1], self.aux_age],
@@ -583,10 +594,10 @@ class Trainer:
         self.bc.load_state_dict(state["bc"])
         for p in self.plugins:
             p.load_state_dict(state["plugins"].get(p.name, {}))
-        bufs = (self.ep_returns, self.ep_lengths, self.ep_success, self.ep_subtask_done)
+        bufs = (self.ep_returns, self.ep_lengths, self.ep_success, self.ep_subtask_done, self.ep_success_any)
         episodes = list(state["episodes"])
-        if len(episodes) == 3:  # a checkpoint from before the first subtask's completion was tracked
-            episodes.append([])
+        # older checkpoints: before the first subtask's completion (3 lists), before success at any step (4)
+        episodes += [[] for _ in range(len(bufs) - len(episodes))]
         for buf, values in zip(bufs, episodes, strict=True):
             buf.clear()
             buf.extend(values)
@@ -605,10 +616,12 @@ class Trainer:
             self._obs = state["obs"].to(self.device)
             self._ep_ret.copy_(state["ep_acc"][0])
             self._ep_len.copy_(state["ep_acc"][1])
-            if len(state["ep_acc"]) > 2:
-                self._ep_done_sub.copy_(state["ep_acc"][2])
-            else:  # an older checkpoint: the running episodes count as not (yet) past the first subtask
-                self._ep_done_sub.fill_(False)
+            # an older checkpoint: its running episodes count as not (yet) past the first subtask / successful
+            for i, acc in ((2, self._ep_done_sub), (3, self._ep_succ_any)):
+                if len(state["ep_acc"]) > i:
+                    acc.copy_(state["ep_acc"][i])
+                else:
+                    acc.fill_(False)
         elif self.started:
             self._obs = self.env.reset()
             self.log_event("resume", "env state not restorable: env reset (resume is not bit-exact)")
