@@ -274,3 +274,19 @@ def test_success_at_any_step_survives_a_checkpoint_mid_episode(cfg_factory, tmp_
     m = resumed.iterate()  # steps 6-10: the first episodes end, the latch came from the checkpoint
     assert m["episodes"] == 4 and m["success_any_rate"] == pytest.approx(3 / 4)
     assert m["success_rate"] == pytest.approx(1 / 4)
+
+
+def test_initial_weights_do_not_depend_on_the_thread_count(cfg_factory):
+    # the orthogonal init's QR rounds differently on 1 and 2 threads (measured: 1.8e-6 apart); the trainer builds
+    # the policy on one thread, so a seed gives the same weights whatever the caller's (or the machine's) count
+    old = torch.get_num_threads()
+    weights = []
+    try:
+        for n in (2, 1):
+            torch.set_num_threads(n)
+            cfg = cfg_factory("ppo", num_envs=4)
+            cfg.policy.actor_hidden = cfg.policy.critic_hidden = (256, 128)
+            weights.append(_params(Trainer(cfg, ToyVecEnv(4, seed=0))))
+    finally:
+        torch.set_num_threads(old)
+    assert all(torch.equal(a, b) for a, b in zip(*weights, strict=True))

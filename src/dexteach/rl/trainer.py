@@ -121,7 +121,9 @@ class Trainer:
         # demos a teacher adds (and a resume reloads) are prepared as the run's own were: filtered by default
         self.prepare_demos = prepare_demos or (lambda d, spec: d.filtered(cfg.filter))
         self.load_demos = load_demos  # reads a teacher's demo file; rl reads none itself (see rl.demos.DemoLoader)
-        self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
+        with num_threads(1):  # the orthogonal init's QR rounds by thread count: one, so a seed's weights are the
+            # same on any machine and in any process (else the first run in a process had the cores' default)
+            self.policy = ActorCritic(env.obs_dim, env.action_dim, cfg.policy, cfg.ppo.squared_std).to(self.device)
         self.ppo = PPO(self.policy, cfg.ppo, env.num_envs, self.device)
         self.torch_threads, self._rollout_threads = thread_counts(cfg, self.policy)
         torch.set_num_threads(self.torch_threads)
