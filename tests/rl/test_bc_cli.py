@@ -47,6 +47,34 @@ def test_bc_prints_the_table_with_demos_beside_the_clone(door_demos, tmp_path):
     assert "success end / any" in lines[2]
 
 
+def test_bc_seeds_clone_once_per_seed_as_seed_would_and_average(door_demos, tmp_path):
+    common = ["--epochs", "2", "--filter", "none", "--episodes", "2", "--cfg", "bc.std=residual"]
+    r = _cli("bc", str(door_demos), *common, "--seeds", "3", "5", "--out", str(tmp_path / "both"))
+    assert r.returncode == 0, r.stderr
+    both = json.loads((tmp_path / "both" / "bc.json").read_text())
+    assert both["seeds"] == [3, 5] and [x["seed"] for x in both["rows"]] == [3, 3, 5, 5]
+    # seed 5's clone, second in its process, is the clone `--seed 5` makes first in its own (bit for bit)
+    r = _cli("bc", str(door_demos), *common, "--seed", "5", "--out", str(tmp_path / "one"))
+    assert r.returncode == 0, r.stderr
+    one = json.loads((tmp_path / "one" / "bc.json").read_text())
+    assert [x for x in both["rows"] if x["seed"] == 5] == one["rows"]
+    # the table: one row per setting, the means over the two seeds
+    row = next(line for line in r.stdout.splitlines() if line.startswith("| clone |"))
+    lines = (tmp_path / "both" / "bc.md").read_text().splitlines()
+    assert "seeds 3 5" in lines[0] and "seeds whose mean policy succeeds" in lines[2]
+    rows = [line for line in lines if line.startswith("| clone |")]
+    assert len(rows) == 1 and row != rows[0]
+    cells = [c.strip() for c in rows[0].split("|")[1:-1]]
+    mean = {p: [x for x in both["rows"] if x["policy"] == p] for p in ("mean", "sampled")}
+    assert cells[3] == f"{sum(x['loss_after'] for x in mean['mean']) / 2:.4f}"
+    assert cells[6] == f"{sum(x['success_any_rate'] > 0 for x in mean['mean'])}/2"
+    assert cells[7] == f"{sum(x['normalised_return'] for x in mean['mean']) / 2:.3f}"
+    assert cells[8] == " / ".join(f"{sum(x[k] for x in mean['sampled']) / 2:.2f}"
+                                  for k in ("success_rate", "success_any_rate"))
+    r = _cli("bc", str(door_demos), *common, "--seeds", "1", "1")
+    assert r.returncode == 2 and "--seeds lists a seed twice" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_bc_bad_input_is_one_line(door_demos, tmp_path):
     r = _cli("bc", str(tmp_path / "nope.hdf5"))
     assert r.returncode == 2 and "not found" in r.stderr and "Traceback" not in r.stderr

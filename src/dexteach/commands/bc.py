@@ -9,6 +9,12 @@ tables put a dataset beside its policies. Success is given twice, "end / any": a
 the training metrics count) and at any step (the reference's latched success, and how a recorded demo is judged:
 the scripted teachers stop a little after their success, so a demo has no "end" the clone could be held to).
 ``--out DIR`` also writes the table (``bc.md``) and the rows (``bc.json``).
+
+``--seeds S1 S2 ...`` clones once per seed and setting (each exactly as ``--seed S`` would, evaluation env
+included) and the table gives each setting's means over the seeds. Why: every task starts from one state, so a
+mean policy's success over its episodes is one outcome, 0 or 1, which the clone's seed flips; the share of seeds
+whose mean policy succeeds is the rate a user can expect from cloning these demos (robomimic, too, reports
+policies as means over seeds).
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ class BCCmd:
     """Evaluation episodes per policy."""
     seed: int = 0
     """Seed of the clone (actor init, minibatch order) and of the evaluation env."""
+    seeds: tuple[int, ...] = ()
+    """Clone seeds, one clone each per setting (overrides --seed); the table then gives means over them."""
     env: list[str] = field(default_factory=list)
     """Task config overrides as KEY=VALUE, as for `train`."""
     cfg: list[str] = field(default_factory=list)
@@ -77,8 +85,15 @@ class BCCmd:
             base.env_kwargs = {"preset": "thesis" if self.preset == "thesis" else "default", "backend": "c",
                                **parse_overrides(self.env)}
         apply_overrides(base, parse_overrides(self.cfg))
-        env = make_env(task, min(self.episodes, base.num_envs), seed=self.seed + EVAL_SEED_OFFSET,
-                       device=base.device, **base.env_kwargs)
+        seeds = tuple(self.seeds) or (self.seed,)
+        if len(set(seeds)) != len(seeds):
+            raise DexteachError(f"--seeds lists a seed twice: {' '.join(map(str, seeds))}")
+
+        def make(seed: int) -> Any:
+            return make_env(task, min(self.episodes, base.num_envs), seed=seed + EVAL_SEED_OFFSET,
+                            device=base.device, **base.env_kwargs)
+
+        env = make(seeds[0])
         subtask = None
         if self.subtask != "all":
             if self.subtask not in env.subtasks:
@@ -87,24 +102,32 @@ class BCCmd:
             subtask = list(env.subtasks).index(self.subtask)
         rows: list[dict[str, Any]] = []
         demo_row: dict[str, Any] | None = None
+        prepared = []
         for method in self.filter:
             cfg = copy.deepcopy(base)
             cfg.filter.method = method
             demos, info = prepare_run_demos(raw, self.demos, cfg, f"demos {self.demos}")
+            prepared.append((method, cfg, demos, info))
+        for i, seed in enumerate(seeds):
+            env = env if i == 0 else make(seed)
             if demo_row is None:
-                demo_row = _demo_scores(demos, env.reward_range, subtask)
-            for n_e in self.epochs:
-                policy, stats = clone(cfg, env, demos, subtask, n_e)
-                for s in measure(env, policy, self.episodes):
-                    rows.append({"filter": method, "changed_share": info["changed_share"], "epochs": n_e,
-                                 "pairs": stats["pairs"], "loss_after": stats.get("loss_after"),
-                                 "std": float(policy.std().detach().mean()), "policy": s.policy, "episodes": s.episodes,
-                                 "success_rate": s.success_rate, "success_any_rate": s.success_any_rate,
-                                 "mean_return": s.mean_return,
-                                 "normalised_return": s.normalised_return})
+                demo_row = _demo_scores(prepared[0][2], env.reward_range, subtask)
+            for method, cfg, demos, info in prepared:
+                cfg = copy.deepcopy(cfg)
+                cfg.seed = seed
+                for n_e in self.epochs:
+                    policy, stats = clone(cfg, env, demos, subtask, n_e)
+                    for sc in measure(env, policy, self.episodes):
+                        rows.append({"seed": seed, "filter": method, "changed_share": info["changed_share"],
+                                     "epochs": n_e, "pairs": stats["pairs"], "loss_after": stats.get("loss_after"),
+                                     "std": float(policy.std().detach().mean()), "policy": sc.policy,
+                                     "episodes": sc.episodes, "success_rate": sc.success_rate,
+                                     "success_any_rate": sc.success_any_rate, "mean_return": sc.mean_return,
+                                     "normalised_return": sc.normalised_return})
         assert demo_row is not None
         result = {"task": task, "demos": self.demos, "preset": self.preset, "subtask": self.subtask,
-                  "seed": self.seed, "cfg": list(self.cfg), "env": list(self.env), "demo": demo_row, "rows": rows}
+                  "seed": seeds[0], "seeds": list(seeds), "cfg": list(self.cfg), "env": list(self.env),
+                  "demo": demo_row, "rows": rows}
         table = render_table(result)
         if self.out is not None:
             from dexteach.rundir import write_text
@@ -153,6 +176,33 @@ def _pair(end: float | None, any_step: float | None) -> str:
     return f"{_fmt(end)} / {_fmt(any_step)}"
 
 
+def _mean(values: list[Any]) -> float | None:
+    have = [float(v) for v in values if v is not None]
+    return sum(have) / len(have) if have else None
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One entry per (filter, n_e): the means over the clone seeds of the mean and the sampled policy's scores.
+
+    ``mean_succeeded`` counts the seeds whose mean policy succeeded at least once (at any step).
+    """
+    groups: dict[tuple[str, int], dict[str, list[dict[str, Any]]]] = {}
+    for r in rows:
+        groups.setdefault((r["filter"], r["epochs"]), {}).setdefault(r["policy"], []).append(r)
+    out = []
+    for (method, n_e), pol in groups.items():
+        entry: dict[str, Any] = {"filter": method, "epochs": n_e, "seeds": len(pol["mean"]),
+                                 "changed_share": pol["mean"][0]["changed_share"],
+                                 "loss_after": _mean([r["loss_after"] for r in pol["mean"]]),
+                                 "std": _mean([r["std"] for r in pol["mean"]]),
+                                 "mean_succeeded": sum(bool(r["success_any_rate"]) for r in pol["mean"])}
+        for name, rs in pol.items():
+            for key in ("success_rate", "success_any_rate", "normalised_return"):
+                entry[f"{name}_{key}"] = _mean([r.get(key) for r in rs])
+        out.append(entry)
+    return out
+
+
 def render_table(result: dict[str, Any]) -> str:
     """The markdown table: the demos' row, then one row per filter and n_e with the mean and sampled policy."""
     d = result["demo"]
@@ -164,6 +214,8 @@ def render_table(result: dict[str, Any]) -> str:
              f"| demos ({d['episodes']}) | - | - | - | - | "
              f"{_pair(d.get('success_end_rate'), d.get('success_any_rate'))} | "
              f"{_fmt(d['normalised_return'], '.3f')} | - | - |"]
+    if len(result.get("seeds", [result["seed"]])) > 1:
+        return _render_seeds(result, lines)
     by_key: dict[tuple[str, int], dict[str, dict[str, Any]]] = {}
     for r in result["rows"]:
         by_key.setdefault((r["filter"], r["epochs"]), {})[r["policy"]] = r
@@ -177,4 +229,29 @@ def render_table(result: dict[str, Any]) -> str:
     lines += ["", f"{episodes} episodes per policy; success at the episode's last step / at any step (the "
               "reference's latched success); normalised return = (mean per-step reward - lo) / (hi - lo) over "
               "the task's reward range."]
+    return "\n".join(lines)
+
+
+def _render_seeds(result: dict[str, Any], lines: list[str]) -> str:
+    """The table of `--seeds`: per setting, means over the clone seeds (bc.json keeps every seed's rows)."""
+    seeds = result["seeds"]
+    lines[0] = lines[0].replace(f"seed {result['seed']}", f"seeds {' '.join(map(str, seeds))}")
+    lines[2] = ("| source | filter | n_e | BC loss | std | mean policy: success end / any | seeds whose mean policy "
+                "succeeds | normalised return | sampled policy: success end / any | normalised return |")
+    lines[3] = "|---|---|---|---|---|---|---|---|---|---|"
+    d = result["demo"]
+    success = _pair(d.get("success_end_rate"), d.get("success_any_rate"))
+    norm = _fmt(d["normalised_return"], ".3f")
+    lines[4] = f"| demos ({d['episodes']}) | - | - | - | - | {success} | - | {norm} | - | - |"
+    for e in summarise(result["rows"]):
+        lines.append(f"| clone | {e['filter']} ({e['changed_share']:.0%} changed) | {e['epochs']} | "
+                     f"{_fmt(e['loss_after'], '.4f')} | {_fmt(e['std'], '.3f')} | "
+                     f"{_pair(e['mean_success_rate'], e['mean_success_any_rate'])} | "
+                     f"{e['mean_succeeded']}/{e['seeds']} | {_fmt(e['mean_normalised_return'], '.3f')} | "
+                     f"{_pair(e['sampled_success_rate'], e['sampled_success_any_rate'])} | "
+                     f"{_fmt(e['sampled_normalised_return'], '.3f')} |")
+    episodes = result["rows"][0]["episodes"] if result["rows"] else 0
+    lines += ["", f"Means over {len(seeds)} clone seeds, {episodes} episodes per policy and seed (bc.json has each "
+              "seed's rows); success at the episode's last step / at any step (the reference's latched success); "
+              "normalised return = (mean per-step reward - lo) / (hi - lo) over the task's reward range."]
     return "\n".join(lines)
