@@ -70,3 +70,26 @@ def test_bad_std_min_is_one_line():
     cfg.bc.std_min = 0.0
     with pytest.raises(DexteachError, match="bc.std_min"):
         validate(cfg)
+
+
+def test_std_scale_multiplies_the_residual_before_the_clamp_and_does_not_compound():
+    policy = _linear_policy()
+    obs = torch.zeros(4, 3)
+    # RMS residuals 0.3 and 0.1; x 0.5 -> 0.15 and 0.05 -> std_min 0.06 lifts the second
+    actions = torch.tensor([[0.3, 0.1], [-0.3, -0.1], [0.3, 0.1], [-0.3, -0.1]])
+    bc = BehaviourCloning(policy, BCConfig(std="residual", std_min=0.06, std_scale=0.5, learning_rate=1e-12))
+    bc.fit(obs, actions, epochs=1)
+    assert torch.allclose(policy.std(), torch.tensor([0.15, 0.06]), atol=1e-5)
+    bc.fit(obs, actions, epochs=1)  # a replay on the same pairs: the same std, not a quarter of the residual
+    assert torch.allclose(policy.std(), torch.tensor([0.15, 0.06]), atol=1e-5)
+
+
+@pytest.mark.parametrize("value", [0.0, 1.5, -1.0])
+def test_bad_std_scale_is_one_line(value):
+    from dexteach.errors import DexteachError
+    from dexteach.rl.config import TrainConfig, validate
+
+    cfg = TrainConfig()
+    cfg.bc.std_scale = value
+    with pytest.raises(DexteachError, match="bc.std_scale"):
+        validate(cfg)

@@ -8,7 +8,8 @@ Only the actor MLP receives gradients; the critic is untouched.
 Eq 17 moves only the mean, so the sampled policy (what every rollout uses) keeps PPO's std, 0.8 at the start,
 which buries a good clone in noise. ``BCConfig.std='residual'`` then sets the std per action dimension to the
 RMS residual of the clone on the demo pairs (the Gaussian maximum-likelihood std around the cloned mean),
-clamped to [``std_min``, the current std]; ``'keep'`` is eq 17 as printed.
+times ``std_scale`` (1: the residual itself), clamped to [``std_min``, the current std]; ``'keep'`` is eq 17
+as printed.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class BehaviourCloning:
             out = {"loss_before": before, "loss_after": after, "steps": float(steps)}
             if self.cfg.std == "residual":
                 rms = residual.pow(2).mean(0).sqrt()
-                std = torch.minimum(rms.clamp_min(self.cfg.std_min), self.policy.std())
+                std = torch.minimum((rms * self.cfg.std_scale).clamp_min(self.cfg.std_min), self.policy.std())
                 self.policy.set_std(std)
                 out["std_after"] = float(std.mean())
         return out

@@ -150,6 +150,13 @@ class BCConfig:
     widens it. Hence 'keep'."""
     std_min: float = 0.05
     """Lower bound of the std that std='residual' sets (keeps some exploration where the clone fits exactly)."""
+    std_scale: float = 1.0
+    """With std='residual': the factor (0, 1] on the RMS residual before the clamp to [std_min, the current std]
+    (1: the residual itself; a replay with the same residual sets the same std again). Why: on
+    swing_cup and grasp_and_place the residual's noise still takes the clone's success away (tracker-noise demos,
+    n_e 10, 15 clone seeds: sampled success 0.19 and 0.10 where the mean policy's is 0.53 and 0.33); at 0.5 it is
+    0.39 and 0.24, and the door's and scissors' stay at 1.00 (docs/results/bc/README.md, "Fifteen clone seeds").
+    1 by default: what a smaller std does to the RL that follows is not measured."""
     aux_weight: float = 0.0
     """Weight w0 of a BC term added to PPO's loss after each BC phase, decaying as w0 * aux_decay^k over the k-th
     PPO iteration since that phase (DAPG's demo-augmented gradient, Rajeswaran et al. 2018, in PPO form: eq 17's
@@ -372,7 +379,7 @@ BOUNDS: dict[type, dict[str, Bound]] = {
                 "desired_kl": POSITIVE, "lr_factor": Bound(1), "lr_min": POSITIVE, "lr_max": POSITIVE,
                 "target_kl": POSITIVE, "bounds_coef": AT_LEAST_0},
     BCConfig: {"epochs": AT_LEAST_0, "replay_epochs": AT_LEAST_0, "minibatch_size": AT_LEAST_1,
-               "learning_rate": POSITIVE, "std_min": POSITIVE,
+               "learning_rate": POSITIVE, "std_min": POSITIVE, "std_scale": OPEN_UNIT,
                "critic_warmup": Bound(0, 1_000_000), "aux_weight": AT_LEAST_0, "aux_decay": UNIT},
     CurriculumConfig: {"weight": UNIT},
     StuckConfig: {"window": AT_LEAST_1},
