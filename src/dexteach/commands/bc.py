@@ -195,7 +195,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                  "changed_share": pol["mean"][0]["changed_share"],
                                  "loss_after": _mean([r["loss_after"] for r in pol["mean"]]),
                                  "std": _mean([r["std"] for r in pol["mean"]]),
-                                 "mean_succeeded": sum(bool(r["success_any_rate"]) for r in pol["mean"])}
+                                 "mean_succeeded": sum(bool(r.get("success_any_rate", r["success_rate"]))
+                                                       for r in pol["mean"])}
         for name, rs in pol.items():
             for key in ("success_rate", "success_any_rate", "normalised_return"):
                 entry[f"{name}_{key}"] = _mean([r.get(key) for r in rs])
@@ -204,54 +205,37 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def render_table(result: dict[str, Any]) -> str:
-    """The markdown table: the demos' row, then one row per filter and n_e with the mean and sampled policy."""
+    """The markdown table: the demos' row, then one row per filter and n_e with the mean and sampled policy.
+
+    With several clone seeds each row holds the means over them and a column counts the seeds whose mean policy
+    succeeds (bc.json keeps every seed's rows).
+    """
     d = result["demo"]
+    seeds = result.get("seeds", [result["seed"]])
+    many = len(seeds) > 1
+
+    def row(cells: list[str], succeeded: str) -> str:
+        return "| " + " | ".join(cells[:6] + ([succeeded] if many else []) + cells[6:]) + " |"
+
+    head = ["source", "filter", "n_e", "BC loss", "std", "mean policy: success end / any", "normalised return",
+            "sampled policy: success end / any", "normalised return"]
     lines = [f"BC on {result['demos']} ({result['task']}, {result['subtask']} pairs, preset {result['preset']}, "
-             f"seed {result['seed']}" + (f", {' '.join(result['cfg'])}" if result["cfg"] else "") + ")", "",
-             "| source | filter | n_e | BC loss | std | mean policy: success end / any | normalised return | "
-             "sampled policy: success end / any | normalised return |",
-             "|---|---|---|---|---|---|---|---|---|",
-             f"| demos ({d['episodes']}) | - | - | - | - | "
-             f"{_pair(d.get('success_end_rate'), d.get('success_any_rate'))} | "
-             f"{_fmt(d['normalised_return'], '.3f')} | - | - |"]
-    if len(result.get("seeds", [result["seed"]])) > 1:
-        return _render_seeds(result, lines)
-    by_key: dict[tuple[str, int], dict[str, dict[str, Any]]] = {}
-    for r in result["rows"]:
-        by_key.setdefault((r["filter"], r["epochs"]), {})[r["policy"]] = r
-    for (method, n_e), pol in by_key.items():
-        m, s = pol["mean"], pol["sampled"]
-        lines.append(f"| clone | {method} ({m['changed_share']:.0%} changed) | {n_e} | {_fmt(m['loss_after'], '.4f')} "
-                     f"| {m['std']:.3f} | {_pair(m['success_rate'], m.get('success_any_rate'))} | "
-                     f"{_fmt(m['normalised_return'], '.3f')} | {_pair(s['success_rate'], s.get('success_any_rate'))} | "
-                     f"{_fmt(s['normalised_return'], '.3f')} |")
-    episodes = result["rows"][0]["episodes"] if result["rows"] else 0
-    lines += ["", f"{episodes} episodes per policy; success at the episode's last step / at any step (the "
-              "reference's latched success); normalised return = (mean per-step reward - lo) / (hi - lo) over "
-              "the task's reward range."]
-    return "\n".join(lines)
-
-
-def _render_seeds(result: dict[str, Any], lines: list[str]) -> str:
-    """The table of `--seeds`: per setting, means over the clone seeds (bc.json keeps every seed's rows)."""
-    seeds = result["seeds"]
-    lines[0] = lines[0].replace(f"seed {result['seed']}", f"seeds {' '.join(map(str, seeds))}")
-    lines[2] = ("| source | filter | n_e | BC loss | std | mean policy: success end / any | seeds whose mean policy "
-                "succeeds | normalised return | sampled policy: success end / any | normalised return |")
-    lines[3] = "|---|---|---|---|---|---|---|---|---|---|"
-    d = result["demo"]
-    success = _pair(d.get("success_end_rate"), d.get("success_any_rate"))
-    norm = _fmt(d["normalised_return"], ".3f")
-    lines[4] = f"| demos ({d['episodes']}) | - | - | - | - | {success} | - | {norm} | - | - |"
+             + (f"seeds {' '.join(map(str, seeds))}" if many else f"seed {result['seed']}")
+             + (f", {' '.join(result['cfg'])}" if result["cfg"] else "") + ")", "",
+             row(head, "seeds whose mean policy succeeds"), row(["---"] * len(head), "---").replace(" ", ""),
+             row([f"demos ({d['episodes']})", "-", "-", "-", "-",
+                  _pair(d.get("success_end_rate"), d.get("success_any_rate")), _fmt(d["normalised_return"], ".3f"),
+                  "-", "-"], "-")]
     for e in summarise(result["rows"]):
-        lines.append(f"| clone | {e['filter']} ({e['changed_share']:.0%} changed) | {e['epochs']} | "
-                     f"{_fmt(e['loss_after'], '.4f')} | {_fmt(e['std'], '.3f')} | "
-                     f"{_pair(e['mean_success_rate'], e['mean_success_any_rate'])} | "
-                     f"{e['mean_succeeded']}/{e['seeds']} | {_fmt(e['mean_normalised_return'], '.3f')} | "
-                     f"{_pair(e['sampled_success_rate'], e['sampled_success_any_rate'])} | "
-                     f"{_fmt(e['sampled_normalised_return'], '.3f')} |")
+        lines.append(row(["clone", f"{e['filter']} ({e['changed_share']:.0%} changed)", str(e["epochs"]),
+                          _fmt(e["loss_after"], ".4f"), _fmt(e["std"], ".3f"),
+                          _pair(e["mean_success_rate"], e["mean_success_any_rate"]),
+                          _fmt(e["mean_normalised_return"], ".3f"),
+                          _pair(e["sampled_success_rate"], e["sampled_success_any_rate"]),
+                          _fmt(e["sampled_normalised_return"], ".3f")], f"{e['mean_succeeded']}/{e['seeds']}"))
     episodes = result["rows"][0]["episodes"] if result["rows"] else 0
-    lines += ["", f"Means over {len(seeds)} clone seeds, {episodes} episodes per policy and seed (bc.json has each "
-              "seed's rows); success at the episode's last step / at any step (the reference's latched success); "
-              "normalised return = (mean per-step reward - lo) / (hi - lo) over the task's reward range."]
+    lines += ["", (f"Means over {len(seeds)} clone seeds, {episodes} episodes per policy and seed (bc.json has each "
+                   "seed's rows)" if many else f"{episodes} episodes per policy") + "; success at the episode's "
+              "last step / at any step (the reference's latched success); normalised return = (mean per-step "
+              "reward - lo) / (hi - lo) over the task's reward range."]
     return "\n".join(lines)
