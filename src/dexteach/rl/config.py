@@ -155,8 +155,9 @@ class BCConfig:
     (1: the residual itself; a replay with the same residual sets the same std again). Why: on
     swing_cup and grasp_and_place the residual's noise still takes the clone's success away (tracker-noise demos,
     n_e 10, 15 clone seeds: sampled success 0.19 and 0.10 where the mean policy's is 0.53 and 0.33); at 0.5 it is
-    0.39 and 0.24, and the door's and scissors' stay at 1.00 (docs/results/bc/README.md, "Fifteen clone seeds").
-    1 by default: what a smaller std does to the RL that follows is not measured."""
+    0.40 and 0.17, and the door's and scissors' stay at 0.99-1.00 (docs/results/bc/README.md, "Fifteen clone
+    seeds"). 1 by default: what a smaller std does to the RL that follows is measured only over its first
+    iterations (the same section's head start)."""
     aux_weight: float = 0.0
     """Weight w0 of a BC term added to PPO's loss after each BC phase, decaying as w0 * aux_decay^k over the k-th
     PPO iteration since that phase (DAPG's demo-augmented gradient, Rajeswaran et al. 2018, in PPO form: eq 17's
