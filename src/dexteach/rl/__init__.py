@@ -8,27 +8,42 @@ logging, checkpoints, teacher commands). Configs are the dataclasses of `dexteac
 `dexteach.vec_env.VecEnv` and demos only through `DemoData`; demo files reach it through a `DemoLoader`.
 """
 
-from dexteach.rl.actor_critic import ActorCritic
-from dexteach.rl.bc import BehaviourCloning, bc_loss
-from dexteach.rl.config import (
-    PRESETS,
-    BCConfig,
-    CurriculumConfig,
-    LogConfig,
-    PolicyConfig,
-    PPOConfig,
-    StuckConfig,
-    TrainConfig,
-    small,
-    thesis,
-)
-from dexteach.rl.control import send_command
-from dexteach.rl.demos import ArrayDemos, DemoData, DemoLoader, human_completion, human_return, load_npz, save_npz
-from dexteach.rl.ppo import PPO, gaussian_kl, ppo_loss
-from dexteach.rl.schedule import StuckReplay, SubtaskCurriculum, WarmStart, is_stuck
-from dexteach.rl.storage import RolloutStorage, compute_gae
-from dexteach.rl.toy import ToyVecEnv, toy_demos
-from dexteach.rl.trainer import Trainer
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+#: public name -> the module that defines it. Imported on first use (PEP 562), so that ``dexteach.rl.config``
+#: (the CLI's flags, `validate`) loads without torch: ``dexteach --help`` and the commands' ``--help`` start
+#: in well under a second.
+_EXPORTS = {
+    "ActorCritic": "actor_critic",
+    "BehaviourCloning": "bc", "bc_loss": "bc",
+    **dict.fromkeys(("PRESETS", "BCConfig", "CurriculumConfig", "LogConfig", "PolicyConfig", "PPOConfig",
+                     "StuckConfig", "TrainConfig", "small", "thesis"), "config"),
+    "send_command": "control",
+    **dict.fromkeys(("ArrayDemos", "DemoData", "DemoLoader", "human_completion", "human_return", "load_npz",
+                     "save_npz"), "demos"),
+    **dict.fromkeys(("PPO", "gaussian_kl", "ppo_loss"), "ppo"),
+    **dict.fromkeys(("StuckReplay", "SubtaskCurriculum", "WarmStart", "is_stuck"), "schedule"),
+    **dict.fromkeys(("RolloutStorage", "compute_gae"), "storage"),
+    **dict.fromkeys(("ToyVecEnv", "toy_demos"), "toy"),
+    "Trainer": "trainer",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dexteach.rl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"dexteach.rl.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "PRESETS",
