@@ -9,7 +9,9 @@ std from the clone's residual (``bc.std=residual``), the std of the 40 joint-tar
 force and torque dims keep the residual's. Why: on grasp-and-place a clone whose mean policy succeeds loses it
 when sampled, and in diagnostic rollouts the noise on the finger dims alone did that (docs/results/bc/README.md,
 "Sensing noise like a tracker's"). ``--scale 1`` runs the command unchanged (the control: its rows equal
-``dexteach bc``'s). A diagnostic: the change lives only in this process, so nothing it trains is saved.
+``dexteach bc``'s). A diagnostic: the change lives only in this process, so nothing it trains is saved. The
+shipped option ``bc.std_scale`` scales every dim's residual instead; on the cup and grasp-and-place it did as
+well as this script's joint-only scale (docs/results/bc/README.md, "Fifteen clone seeds").
 """
 
 from __future__ import annotations
