@@ -48,7 +48,7 @@ def test_readme_first_command_is_right_for_a_cpu_only_machine():
     venv = "python -m venv .venv && . .venv/bin/activate"
     assert first == f"{venv} && {torch_step} && pip install -e . && dexteach quickstart"
     assert tests.startswith(f"{venv} && {torch_step} && pip install -e \".[")
-    assert tests.endswith(" && python -m pytest -q") and "torch=" not in text and "torch<" not in text
+    assert tests.endswith(" && python -m pytest -q -n auto") and "torch=" not in text and "torch<" not in text
     assert text.count("quickstart time:") == 1  # the one place the time is stated
     assert 'grep -m1 -F \'pip install -e ".[test,console,cluster]"\' README.md' in (root / ".ci/run").read_text()
 

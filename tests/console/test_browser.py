@@ -24,6 +24,9 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not 
 
 from dexteach.rl import save_npz, toy_demos  # noqa: E402
 
+# with pytest-xdist, one worker runs this module (`--dist loadgroup`): one browser and one live toy run, not two
+pytestmark = pytest.mark.xdist_group("console-browser")
+
 DOCS_IMG = Path(__file__).resolve().parents[2] / "docs" / "img" / "console.png"
 
 

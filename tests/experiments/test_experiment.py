@@ -23,6 +23,10 @@ pytest.importorskip("ray")
 from dexteach.cli import main  # noqa: E402
 from dexteach.rl import ArrayDemos, save_npz, toy_demos  # noqa: E402
 
+# with pytest-xdist, the tests of one module-scoped run share a worker (`--dist loadgroup`), so it runs once
+ON_ONE_WORKER_GRID = pytest.mark.xdist_group("experiment-grid")
+ON_ONE_WORKER_KILLED = pytest.mark.xdist_group("experiment-killed")
+
 GRID = """
 # test grid: two tasks x two methods x one seed
 tasks = ["toy", "open_scissors"]
@@ -110,6 +114,7 @@ def grid(tmp_path_factory):
 TRIALS = ["toy/ppo/seed0", "toy/ibc-rl/seed0", "open_scissors/ppo/seed0", "open_scissors/ibc-rl/seed0"]
 
 
+@ON_ONE_WORKER_GRID
 def test_grid_all_trials_finish(grid):
     root, _, out, proc, _ = grid
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -130,6 +135,7 @@ def test_grid_all_trials_finish(grid):
     assert "4/4 trials done" in proc.stderr
 
 
+@ON_ONE_WORKER_GRID
 def test_each_done_trial_has_its_final_policy_evaluated_as_dexteach_eval_does(grid):
     _, _, out, _, _ = grid
     for key in TRIALS:
@@ -147,6 +153,7 @@ def test_each_done_trial_has_its_final_policy_evaluated_as_dexteach_eval_does(gr
     assert ev["mean"]["episodes"] == 64 and 0.0 <= ev["sampled"]["success_rate"] <= 1.0
 
 
+@ON_ONE_WORKER_GRID
 def test_status_table_from_files(grid):
     _, _, out, _, _ = grid
     proc = cli("experiment", "status", out)
@@ -164,6 +171,7 @@ def test_status_table_from_files(grid):
     assert lines[-1] == "4 done (of 4)"
 
 
+@ON_ONE_WORKER_GRID
 def test_status_into_a_closed_pipe_ends_quietly(grid):
     """`dexteach experiment status DIR | head -0`: no traceback, the shell's SIGPIPE status."""
     _, _, out, _, _ = grid
@@ -175,6 +183,7 @@ def test_status_into_a_closed_pipe_ends_quietly(grid):
     assert "Traceback" not in err and "BrokenPipe" not in err, err
 
 
+@ON_ONE_WORKER_GRID
 def test_report_renders_figure_and_table(grid, tmp_path):
     _, _, out, _, _ = grid
     assert main(["experiment", "report", str(out), "--out", str(tmp_path / "rep")]) == 0
@@ -185,6 +194,7 @@ def test_report_renders_figure_and_table(grid, tmp_path):
     assert "**open_scissors**. Thesis Fig. 6" in md  # the comparison paragraph
 
 
+@ON_ONE_WORKER_GRID
 def test_finished_trials_are_skipped_on_rerun(grid):
     _, spec, out, _, _ = grid
     done_before = {k: (out / k / "done.json").stat().st_mtime_ns for k in TRIALS}
@@ -196,6 +206,7 @@ def test_finished_trials_are_skipped_on_rerun(grid):
         assert (out / key / "train.log").read_text().count("--- attempt") == 1
 
 
+@ON_ONE_WORKER_GRID
 def test_a_missing_or_corrupt_evaluation_is_done_again_and_nothing_retrains(grid):
     _, spec, out, _, _ = grid
     evals = {k: (out / k / "eval.json").read_text() for k in TRIALS}
@@ -213,6 +224,7 @@ def test_a_missing_or_corrupt_evaluation_is_done_again_and_nothing_retrains(grid
         assert (out / key / "train.log").read_text().count("--- attempt") == 1  # evaluated, not retrained
 
 
+@ON_ONE_WORKER_GRID
 def test_a_trial_dir_of_another_spec_is_refused(grid):
     root, spec, out, _, _ = grid
     other = root / "other.toml"
@@ -271,6 +283,7 @@ def killed(tmp_path_factory):
     return run, at_kill, done_at_kill, second, status, stopped
 
 
+@ON_ONE_WORKER_KILLED
 def test_sigterm_stops_the_run_with_one_line_and_its_trial_checkpoints_its_last_iteration(killed):
     run, at_kill, _, second, _, stopped = killed
     assert stopped["rc"] == 128 + signal.SIGTERM, stopped["stderr"][-2000:]
@@ -287,6 +300,7 @@ def test_sigterm_stops_the_run_with_one_line_and_its_trial_checkpoints_its_last_
     assert now[: len(kept)] == kept and len(kept) == len(at_kill)
 
 
+@ON_ONE_WORKER_KILLED
 def test_killed_trial_resumes_from_its_checkpoint(killed):
     run, at_kill, done_at_kill, second, status, _ = killed
     assert 3 <= len(at_kill) < 60 and not done_at_kill
@@ -301,6 +315,7 @@ def test_killed_trial_resumes_from_its_checkpoint(killed):
     assert row.split()[1:3] == ["done", "60/60"]
 
 
+@ON_ONE_WORKER_KILLED
 def test_failing_trial_is_retried_by_ray_then_reported_failed(killed):
     run, _, _, second, status, _ = killed
     assert second.returncode == 1
@@ -316,6 +331,7 @@ def test_failing_trial_is_retried_by_ray_then_reported_failed(killed):
     assert row.split()[1] == "failed"
 
 
+@ON_ONE_WORKER_KILLED
 def test_resumed_metrics_have_each_iteration_once(killed):
     run = killed[0]
     assert iterations(run) == list(range(1, 61))
