@@ -145,7 +145,7 @@ def test_fig6_variants_are_fig6_with_one_override(name, key, value):
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
 
 
-@pytest.mark.parametrize("base_name", ["fig6", "fig7"])
+@pytest.mark.parametrize("base_name", ["fig5", "fig6", "fig7", "fig8"])
 def test_aux_variants_are_their_figure_with_the_bc_term(base_name):
     base, variant = load_spec(SPECS / f"{base_name}.toml"), load_spec(SPECS / f"{base_name}-aux.toml")
     assert [t.key for t in variant.trials] == [t.key for t in base.trials]
