@@ -155,6 +155,12 @@ def test_aux_variants_are_their_figure_with_the_bc_term(base_name):
         (t.iterations, t.num_envs, t.demos) for t in base.trials]
 
 
+def test_fig6_aux_ceiling_is_fig6_aux_with_replays_only_below_the_demos():
+    base, variant = load_spec(SPECS / "fig6-aux.toml"), load_spec(SPECS / "fig6-aux-ceiling.toml")
+    assert [t.key for t in variant.trials] == [t.key for t in base.trials]
+    assert all(t.cfg == {**b.cfg, "stuck.ceiling": "demos"} for t, b in zip(variant.trials, base.trials, strict=True))
+
+
 def test_fig9_residual_arm_is_the_warm_start_with_the_residual_std():
     trials = {t.group: t for t in load_spec(SPECS / "fig9.toml").trials if t.seed == 0}
     whole, res = trials["warm_whole"], trials["warm_whole_residual"]
