@@ -164,7 +164,7 @@ class BCConfig:
     MSE on a minibatch of the same demo pairs, bc.minibatch_size of them, beside every PPO minibatch). 0 (the
     default) is Algorithm 1 as printed, where the demos act only in the BC phases. At 10 with aux_decay 0.999 it
     raises IBC-RL's final on the door, the cup and grasp-and-place but not the scissors', and costs about 1.4x
-    per iteration (small preset, 3-5 seeds a task: docs/results/README.md, "The BC term on all four tasks")."""
+    per iteration (small preset, 5 seeds a task: docs/results/README.md, "The BC term on all four tasks")."""
     aux_decay: float = 0.99
     """Per-iteration decay of `aux_weight` (0.99: half of it after 69 iterations)."""
     critic_warmup: int = 0
