@@ -184,3 +184,32 @@ def test_fig8_expert_is_fig8_on_expert_demos_plus_a_residual_std_arm():
     (step,) = expert.prepare
     assert step.needs == "docs/results/fig8-small-default/{task}/ppo/seed4/checkpoint.pt"
     assert "--expert docs/results/fig8-small-default/{task}/ppo/seed4 --expert-actions mean" in step.run
+
+
+def test_fig5_teach_is_fig5s_warm_start_on_tracker_demos_with_the_head_start_settings():
+    base, teach = load_spec(SPECS / "fig5.toml"), load_spec(SPECS / "fig5-teach.toml")
+    assert (SPECS / "fig5-teach.toml").read_text().startswith("# Fig. 5's warm start ")
+    assert list(teach.groups) == ["warm_teach_aux", "warm_teach"]
+    (warm,) = {(t.iterations, t.num_envs) for t in base.trials if t.method == "warm-start"}
+    head = {"bc.std": "residual", "bc.std_scale": 0.5, "bc.critic_warmup": 65}
+    for t in teach.trials:
+        assert t.method == "warm-start" and (t.iterations, t.num_envs) == warm
+        assert t.demos == "experiments/demos/grasp_and_place-tracker.hdf5"
+        aux = {"bc.aux_weight": 10.0, "bc.aux_decay": 0.999} if t.group == "warm_teach_aux" else {}
+        assert t.cfg == {**head, **aux}
+    (step,) = teach.prepare
+    argv = shlex.split(step.run.replace("{task}", "grasp_and_place").replace("{creates}", "x.hdf5"))
+    words, rest = _resolve(argv)
+    import importlib
+
+    mod, name = COMMANDS[words].split(":")
+    cmd = tyro.cli(getattr(importlib.import_module(mod), name), args=rest)
+    assert (cmd.sensing_noise, cmd.count, cmd.seed, cmd.expert) == ("tracker", 6, 0, None)
+
+
+def test_fig6_gated_is_fig6_on_the_reference_reward():
+    base, gated = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / "fig6-gated.toml")
+    assert [t.key for t in gated.trials] == [t.key for t in base.trials]
+    for t, b in zip(gated.trials, base.trials, strict=True):
+        assert t.env == {**b.env, "reward": "bidexhands"} and t.cfg == b.cfg
+        assert (t.iterations, t.num_envs, t.demos) == (b.iterations, b.num_envs, b.demos)
