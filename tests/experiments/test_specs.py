@@ -189,14 +189,16 @@ def test_fig8_expert_is_fig8_on_expert_demos_plus_a_residual_std_arm():
 def test_fig5_teach_is_fig5s_warm_start_on_tracker_demos_with_the_head_start_settings():
     base, teach = load_spec(SPECS / "fig5.toml"), load_spec(SPECS / "fig5-teach.toml")
     assert (SPECS / "fig5-teach.toml").read_text().startswith("# Fig. 5's warm start ")
-    assert list(teach.groups) == ["warm_teach_aux", "warm_teach"]
+    assert list(teach.groups) == ["warm_teach_aux", "warm_teach_aux_kl", "warm_teach_aux_adaptive", "warm_teach"]
     (warm,) = {(t.iterations, t.num_envs) for t in base.trials if t.method == "warm-start"}
     head = {"bc.std": "residual", "bc.std_scale": 0.5, "bc.critic_warmup": 65}
     for t in teach.trials:
         assert t.method == "warm-start" and (t.iterations, t.num_envs) == warm
         assert t.demos == "experiments/demos/grasp_and_place-tracker.hdf5"
-        aux = {"bc.aux_weight": 10.0, "bc.aux_decay": 0.999} if t.group == "warm_teach_aux" else {}
-        assert t.cfg == {**head, **aux}
+        aux = {} if t.group == "warm_teach" else {"bc.aux_weight": 10.0, "bc.aux_decay": 0.999}
+        step = {"warm_teach_aux_kl": {"ppo.target_kl": 0.05},
+                "warm_teach_aux_adaptive": {"ppo.schedule": "adaptive"}}.get(t.group, {})
+        assert t.cfg == {**head, **aux, **step}
     (step,) = teach.prepare
     argv = shlex.split(step.run.replace("{task}", "grasp_and_place").replace("{creates}", "x.hdf5"))
     words, rest = _resolve(argv)
