@@ -27,16 +27,21 @@ def test_spec_validates_and_cites_its_figure(fig, trials, preset):
     assert {t.num_envs for t in spec.trials} == ({64} if preset == "small" else {512})
 
 
-@pytest.mark.parametrize("name", [f"fig{n}" for n in range(5, 13)] + ["fig8-expert"])
-def test_prepare_commands_parse_as_dexteach_commands(name):
+def _prepare_command(spec, step):
+    """A prepare step's command line as the dexteach command object it parses to (out: x.hdf5)."""
     import importlib
 
+    argv = shlex.split(step.run.replace("{task}", spec.tasks[0]).replace("{creates}", "x.hdf5"))
+    words, rest = _resolve(argv)
+    mod, name = COMMANDS[words].split(":")
+    return tyro.cli(getattr(importlib.import_module(mod), name), args=rest)
+
+
+@pytest.mark.parametrize("name", [f"fig{n}" for n in range(5, 13)] + ["fig8-expert"])
+def test_prepare_commands_parse_as_dexteach_commands(name):
     spec = load_spec(SPECS / f"{name}.toml")
     for step in spec.prepare:
-        argv = shlex.split(step.run.replace("{task}", spec.tasks[0]).replace("{creates}", "x.hdf5"))
-        words, rest = _resolve(argv)
-        mod, name = COMMANDS[words].split(":")
-        cmd = tyro.cli(getattr(importlib.import_module(mod), name), args=rest)
+        cmd = _prepare_command(spec, step)
         assert str(cmd.out) == "x.hdf5"
         if getattr(cmd, "expert", None) is None:  # their committed results ran on the teachers' earlier white noise
             assert cmd.sensing_noise == "white"
@@ -200,13 +205,8 @@ def test_fig5_teach_is_fig5s_warm_start_on_tracker_demos_with_the_head_start_set
                 "warm_teach_aux_adaptive": {"ppo.schedule": "adaptive"}}.get(t.group, {})
         assert t.cfg == {**head, **aux, **step}
     (step,) = teach.prepare
-    argv = shlex.split(step.run.replace("{task}", "grasp_and_place").replace("{creates}", "x.hdf5"))
-    words, rest = _resolve(argv)
-    import importlib
-
-    mod, name = COMMANDS[words].split(":")
-    cmd = tyro.cli(getattr(importlib.import_module(mod), name), args=rest)
-    assert (cmd.sensing_noise, cmd.count, cmd.seed, cmd.expert) == ("tracker", 6, 0, None)
+    cmd = _prepare_command(teach, step)
+    assert (cmd.sensing_noise, cmd.count, cmd.seed, cmd.expert, str(cmd.out)) == ("tracker", 6, 0, None, "x.hdf5")
 
 
 def test_fig6_gated_is_fig6_on_the_reference_reward():
