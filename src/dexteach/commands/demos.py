@@ -69,7 +69,7 @@ def check_new_out(out: Path, append: bool, force: bool) -> None:
 
 
 #: what a recording setting was before the file format stored it
-ABSENT = {"sensing_noise": "white"}
+ABSENT = {"sensing_noise": "white", "strategy": None}
 
 
 def _kept_episodes(out: Path, task, same: dict | None = None) -> list:
@@ -231,8 +231,14 @@ class SynthCmd:
     """Output demo file."""
     count: int = 6
     """Number of demonstrations (teacher k = 0..count-1: different strategies)."""
+    strategy: int | None = None
+    """Every demo by a teacher of this strategy (one person who keeps one way of doing the task): demo i is
+    teacher k = STRATEGY + n i (n: the task's number of strategies), with its seed, speed and habits, so the file
+    holds demos STRATEGY, STRATEGY + n, ... of a plain run of n x count demos. None: k = i, the strategies
+    taken in turn."""
     seed: int = 0
-    """Base seed (demo i uses seed * 1000 + i; with --append, i goes on from the demos already in the file)."""
+    """Base seed (demo i uses seed * 1000 + k for its teacher k, which is i without --strategy; with --append, i
+    goes on from the demos already in the file)."""
     retargeter: Literal["thesis", "thesis-literal", "signed"] = "thesis"
     """Finger retargeter used on the teachers' hand frames (thesis, thesis-literal: as printed, or signed)."""
     expert: Path | None = None
@@ -300,6 +306,14 @@ class SynthCmd:
         sigma = check_execution_noise(self.execution_noise, "--execution-noise")
         if self.max_steps is not None and self.max_steps < 1:
             raise DexteachError("--max-steps must be >= 1")
+        if self.strategy is not None:
+            from dexteach.demos.teachers import TEACHERS
+
+            if self.expert is not None:
+                raise DexteachError("--strategy picks a scripted teacher's strategy, not an --expert's")
+            n = TEACHERS[self.task].num_strategies
+            if not 0 <= self.strategy < n:
+                raise DexteachError(f"--strategy must be 0..{n - 1}: {self.task}'s teachers have {n} strategies")
         if self.expert is not None and (self.subtask or self.from_state):
             raise DexteachError("--subtask and --from-state work with the scripted teachers, not with --expert")
         torch.set_num_threads(1)
@@ -320,14 +334,18 @@ class SynthCmd:
                 extra["pacing"] = self.pacing
             if self.sensing_noise != "white":  # absent when white: files stay as before the option
                 extra["sensing_noise"] = self.sensing_noise
+            if self.strategy is not None:  # absent when the strategies are taken in turn
+                extra["strategy"] = self.strategy
         if sigma > 0:  # absent when off: files without the option stay as they were
             extra["execution_noise"] = sigma
-        same = {"execution_noise": sigma, **({} if self.expert is not None else {"sensing_noise": self.sensing_noise})}
+        same = {"execution_noise": sigma, **({} if self.expert is not None else
+                                             {"sensing_noise": self.sensing_noise, "strategy": self.strategy})}
         writer = _demo_writer(self.out, task, rt, overrides, extra, self.append, same=same)
         first = len(writer)  # --append: demo numbers (teacher k, seed) go on from the file's, as one longer run
         try:
             for i in range(first, first + self.count):
-                seed = self.seed * 1000 + i
+                k = i if self.strategy is None else self.strategy + n * i  # the teacher (demonstrator index)
+                seed = self.seed * 1000 + k
                 if self.expert is not None:
                     torch.manual_seed(seed)  # the policy's samples: each demo its own, reproducibly
                     ep = record_policy_episode(task, policy, self.action_noise, seed=seed,
@@ -335,7 +353,7 @@ class SynthCmd:
                                                execution_noise=sigma)
                 else:
                     start = starts.states[i % len(starts.states)] if starts else None
-                    teacher = make_teacher(self.task, i, seed, pacing=self.pacing, sensing=self.sensing_noise)
+                    teacher = make_teacher(self.task, k, seed, pacing=self.pacing, sensing=self.sensing_noise)
                     ep = synth_episode(rec, teacher, seed=seed, hold_steps=hold,
                                        start_state=start, subtask=subtask)
                     if start is not None:
@@ -389,9 +407,10 @@ class InfoCmd:
         scripted = ds.config.get("teachers") == "scripted"
         pacing = ds.config.get("pacing", "timed") if scripted else None
         sensing = ds.config.get("sensing_noise", "white") if scripted else None  # absent: white, as before it
+        strategy = ds.config.get("strategy") if scripted else None  # absent: the strategies in turn
         meta = {"task": ds.task, "episodes": ds.num_episodes, "retargeter": ds.retargeter,
                 "filter": ds.filter_params, "execution_noise": execution_noise, "pacing": pacing,
-                "sensing_noise": sensing,
+                "sensing_noise": sensing, "strategy": strategy,
                 "git_commit": ds.git_commit, "task_config": ds.task_config}
         if self.json:
             print(json.dumps({**meta, "per_episode": rows}, indent=2))
@@ -402,6 +421,7 @@ class InfoCmd:
               + (" (stored actions are the clean ones; obs, success and returns those of the noisy execution)"
                  if execution_noise else "")
               + (f", {pacing} teachers, {sensing} sensing noise" if pacing else "")
+              + (f", every demo strategy {strategy}" if strategy is not None else "")
               + f", reward {tc.get('reward', '?')}, obs layout {tc.get('obs_layout', '?')}")
         for r in rows:
             subs = "  ".join(f"{n}: {v['steps']} steps / {v['return']:.1f}" for n, v in r["subtasks"].items())
