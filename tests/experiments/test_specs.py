@@ -209,6 +209,23 @@ def test_fig5_teach_is_fig5s_warm_start_on_tracker_demos_with_the_head_start_set
     assert (cmd.sensing_noise, cmd.count, cmd.seed, cmd.expert, str(cmd.out)) == ("tracker", 6, 0, None, "x.hdf5")
 
 
+def test_fig5_strategy_is_fig5s_demo_arms_on_one_strategy_cloned_with_noise():
+    base, spec = load_spec(SPECS / "fig5.toml"), load_spec(SPECS / "fig5-strategy.toml")
+    assert (SPECS / "fig5-strategy.toml").read_text().startswith("# Fig. 5's demo arms on six demos of one strategy")
+    assert list(spec.groups) == ["warm_strategy", "ibc_strategy"]
+    (budget,) = {(t.iterations, t.num_envs) for t in base.trials if t.method != "ppo"}
+    settings = {"bc.std": "residual", "bc.std_min": 0.15, "bc.epochs": 100, "bc.critic_warmup": 65,
+                "bc.aux_weight": 10.0, "bc.aux_decay": 0.999, "ppo.bounds_coef": 1.0}
+    assert [t.method for t in spec.trials] == ["warm-start"] * 5 + ["ibc-rl"] * 5
+    for t in spec.trials:
+        assert t.cfg == settings and (t.iterations, t.num_envs) == budget
+        assert t.demos == "experiments/demos/grasp_and_place-strategy1.hdf5"
+    (step,) = spec.prepare
+    cmd = _prepare_command(spec, step)
+    assert (cmd.strategy, cmd.pacing, cmd.sensing_noise, cmd.count, cmd.seed, cmd.expert) == (
+        1, "feedback", "tracker", 6, 0, None)
+
+
 def test_fig6_gated_is_fig6_on_the_reference_reward():
     base, gated = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / "fig6-gated.toml")
     assert [t.key for t in gated.trials] == [t.key for t in base.trials]
