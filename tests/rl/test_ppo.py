@@ -216,3 +216,60 @@ def test_target_kl_stops_the_update_at_the_first_step_past_it(monkeypatch):
     seen.clear()
     assert "steps" not in _filled_ppo(PPOConfig(**{**cfg.__dict__, "target_kl": -1.0})).update(critic_only=True)
     assert len(seen) == 20
+
+
+def _set_grads(ppo: PPO, actor: float, critic: float) -> None:
+    """Every gradient zero but one entry of the actor's first weight (`actor`) and of the critic's (`critic`)."""
+    for p in ppo.policy.parameters():
+        p.grad = torch.zeros_like(p)
+    ppo.policy.actor[0].weight.grad[0, 0] = actor
+    ppo.policy.critic[0].weight.grad[0, 0] = critic
+
+
+def _group_norm(params) -> float:
+    return math.sqrt(sum(float(p.grad.pow(2).sum()) for p in params))
+
+
+@pytest.mark.parametrize(("mode", "norms", "actor_after", "critic_after"),
+                         [("global", {"grad_norm": 5.0}, 0.6, 0.8),  # 3-4-5: both scaled by 1/5
+                          ("separate", {"grad_norm_actor": 3.0, "grad_norm_critic": 4.0}, 1.0, 1.0)])
+def test_grad_clip_by_hand(mode, norms, actor_after, critic_after):
+    ppo = _filled_ppo(PPOConfig(num_steps=2, grad_clip=mode, max_grad_norm=1.0))
+    _set_grads(ppo, 3.0, 4.0)
+    out = ppo._clip_gradients()
+    assert {k: float(v) for k, v in out.items()} == pytest.approx(norms)
+    assert _group_norm(ppo.policy.policy_parameters()) == pytest.approx(actor_after)
+    assert _group_norm(ppo.policy.value_parameters()) == pytest.approx(critic_after)
+    # the two groups cover every parameter once: log_std with the actor
+    groups = [*ppo.policy.policy_parameters(), *ppo.policy.value_parameters()]
+    assert {id(p) for p in groups} == {id(p) for p in ppo.policy.parameters()} and len(groups) == len(
+        list(ppo.policy.parameters()))
+    assert any(p is ppo.policy.log_std for p in ppo.policy.policy_parameters())
+
+
+def test_update_logs_the_norms_before_the_clip():
+    """A value loss weighted 10^4: the one global norm is the critic's; clipped apart, each group reports its own
+    (the critic's far above the actor's), and the clipped step still moves the actor."""
+    obs, logged = torch.randn(64, 3), {}
+    for mode in ("global", "separate"):
+        ppo = _filled_ppo(PPOConfig(num_steps=4, value_coef=1e4, grad_clip=mode, schedule="fixed"))
+        with torch.no_grad():
+            before = ppo.policy.mean(obs).clone()
+        logged[mode] = ppo.update()
+        with torch.no_grad():
+            assert not torch.equal(ppo.policy.mean(obs), before)
+    assert logged["global"]["grad_norm"] > 100
+    assert logged["separate"]["grad_norm_critic"] > 100 * logged["separate"]["grad_norm_actor"] > 0
+    assert "grad_norm" not in logged["separate"] and "grad_norm_actor" not in logged["global"]
+
+
+def test_separate_clip_keeps_the_critic_warmup_off_the_actor():
+    policy, ppo, fill = _ppo_with_fill()
+    ppo.cfg.grad_clip = "separate"
+    fill()
+    ppo.update()
+    actor = {k: v.clone() for k, v in policy.state_dict().items() if not k.startswith("critic")}
+    fill()
+    out = ppo.update(critic_only=True)
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in actor.items())
+    assert out["grad_norm_actor"] == 0.0 and out["grad_norm_critic"] > 0

@@ -51,6 +51,14 @@ class ActorCritic(nn.Module):
             _orthogonal_(self.actor, 0.01)
             _orthogonal_(self.critic, 1.0)
 
+    def policy_parameters(self) -> list[nn.Parameter]:
+        """The parameters that shape the action distribution: the actor MLP and ``log_std``."""
+        return [*self.actor.parameters(), self.log_std]
+
+    def value_parameters(self) -> list[nn.Parameter]:
+        """The critic's parameters."""
+        return list(self.critic.parameters())
+
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic action (the distribution mean): used by BC and evaluation."""
         return self.actor(obs)

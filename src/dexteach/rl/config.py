@@ -74,7 +74,15 @@ class PPOConfig:
     entropy_coef: float = 0.0
     """Weight of the entropy bonus."""
     max_grad_norm: float = 1.0
-    """Global gradient-norm clip over actor, critic and log-std."""
+    """Gradient-norm clip, over the parameters that `grad_clip` groups."""
+    grad_clip: Literal["global", "separate"] = "global"
+    """'global' (default; the thesis's rsl_rl-style PPO and Bi-DexHands): one norm over actor, log-std and critic,
+    so a large value-loss gradient scales the actor's step down with its own. 'separate': the actor with its
+    log-std, and the critic, each clipped to max_grad_norm by its own norm (what two optimisers, one per network,
+    would do), so the actor's step no longer depends on the critic's loss. Pre-clip norms are logged as
+    ``grad_norm`` (global) or ``grad_norm_actor`` and ``grad_norm_critic`` (separate). Why it exists: on
+    grasp_and_place the global norm before the clip is 39-564, follows the value loss, and the actor's KL runs
+    against it (docs/results/bc/README.md, "What paces the rise and fall")."""
     value_clip: float | None = None
     """Clip range of the value prediction around the old value; None disables value clipping (reference)."""
     schedule: Literal["adaptive", "fixed", "linear"] = "adaptive"

@@ -169,7 +169,7 @@ class PPO:
                     loss = loss + weight * parts["bc_aux"]
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                parts.update(self._clip_gradients())
                 self.optimizer.step()
                 for k, v in parts.items():
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
@@ -185,6 +185,16 @@ class PPO:
         out["learning_rate"] = self.learning_rate
         out["std"] = float(self.policy.std().detach().mean())
         return out
+
+    def _clip_gradients(self) -> dict[str, torch.Tensor]:
+        """Clip the gradients as `PPOConfig.grad_clip` says; returns the norms before the clip."""
+        cfg, policy = self.cfg, self.policy
+        if cfg.grad_clip == "global":
+            return {"grad_norm": nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)}
+        return {
+            "grad_norm_actor": nn.utils.clip_grad_norm_(policy.policy_parameters(), cfg.max_grad_norm),
+            "grad_norm_critic": nn.utils.clip_grad_norm_(policy.value_parameters(), cfg.max_grad_norm),
+        }
 
     def anneal(self, progress: float) -> None:
         """Under schedule='linear', set the learning rate for a run `progress` (0..1) of the way to its budget."""
