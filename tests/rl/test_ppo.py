@@ -273,3 +273,69 @@ def test_separate_clip_keeps_the_critic_warmup_off_the_actor():
     out = ppo.update(critic_only=True)
     assert all(torch.equal(policy.state_dict()[k], v) for k, v in actor.items())
     assert out["grad_norm_actor"] == 0.0 and out["grad_norm_critic"] > 0
+
+
+def test_running_mean_std_merges_batches_by_hand():
+    from dexteach.rl.ppo import RunningMeanStd
+
+    rms = RunningMeanStd(torch.device("cpu"))
+    rms.update(torch.tensor([1.0, 2.0, 3.0]))
+    assert (float(rms.mean), float(rms.var), float(rms.count)) == pytest.approx((2.0, 2.0 / 3.0, 3.0))
+    rms.update(torch.tensor([[4.0], [5.0]]))  # 1..5: mean 3, population variance 2
+    assert (float(rms.mean), float(rms.var), float(rms.count)) == pytest.approx((3.0, 2.0, 5.0))
+    x = torch.tensor([3.0, 3.0 + math.sqrt(2.0)])
+    assert rms.normalise(x).tolist() == pytest.approx([0.0, 1.0], abs=1e-6)
+    assert rms.denormalise(rms.normalise(x)).tolist() == pytest.approx(x.tolist())
+
+
+def _value_norm_ppo(value_norm: bool, reward_scale: float) -> PPO:
+    torch.manual_seed(3)
+    cfg = PPOConfig(num_steps=4, value_norm=value_norm, schedule="fixed")
+    policy = ActorCritic(3, 2, PolicyConfig(actor_hidden=(16,), critic_hidden=(16,)))
+    ppo = PPO(policy, cfg, 8)
+    with torch.inference_mode():
+        for _ in range(4):
+            obs = torch.randn(8, 3)
+            ppo.act(obs)
+            ppo.process_env_step(reward_scale * (1.0 + obs[:, 0].abs()), torch.zeros(8, dtype=torch.bool),
+                                 torch.zeros(8, dtype=torch.bool), obs)
+        ppo.compute_returns(torch.randn(8, 3))
+    return ppo
+
+
+def test_value_norm_learns_standardised_targets_and_stores_reward_units():
+    plain, normed = _value_norm_ppo(False, 1000.0), _value_norm_ppo(True, 1000.0)
+    returns = normed.storage.returns.clone()
+    # before any update the moments are (0, 1): stored values are the critic's raw output, as without the option
+    assert torch.allclose(normed.storage.values, plain.storage.values)
+    out_plain, out_normed = plain.update(), normed.update()
+    assert float(normed.value_norm.mean) == pytest.approx(float(returns.mean()), rel=1e-5)
+    assert float(normed.value_norm.var) == pytest.approx(float(returns.var(unbiased=False)), rel=1e-4)
+    assert out_plain["value"] > 1e5 and out_normed["value"] < 10  # returns of ~10^3 against standardised ones
+    # act() and the GAE bootstrap see the critic's output in reward units: x std + mean
+    obs = torch.randn(8, 3)
+    with torch.inference_mode():
+        raw = normed.policy.value(obs)
+        normed.act(obs)
+    expected = raw.double() * normed.value_norm.std() + normed.value_norm.mean
+    assert torch.allclose(normed.storage.values[0], expected.float())
+    assert torch.allclose(normed._value(obs), expected.float())
+
+
+def test_value_norm_moments_survive_a_checkpoint_and_a_missing_one_is_one_line():
+    from dexteach.errors import DexteachError
+
+    ppo = _value_norm_ppo(True, 5.0)
+    ppo.update()
+    state = ppo.state_dict()
+    fresh = _value_norm_ppo(True, 1.0)
+    fresh.load_state_dict(state)
+    assert float(fresh.value_norm.mean) == float(ppo.value_norm.mean) != 0.0
+    assert float(fresh.value_norm.count) == float(ppo.value_norm.count) == 32.0
+    assert "value_norm" not in _value_norm_ppo(False, 1.0).state_dict()
+    for bad in ({}, {"value_norm": {"mean": torch.tensor(1.0)}},
+                {"value_norm": {"mean": torch.tensor(float("nan")), "var": torch.tensor(1.0),
+                                "count": torch.tensor(2.0)}}):
+        state = {**_value_norm_ppo(False, 1.0).state_dict(), **bad}
+        with pytest.raises(DexteachError, match="value-normaliser"):
+            _value_norm_ppo(True, 1.0).load_state_dict(state)

@@ -64,6 +64,7 @@ def _train_args(task: str, out: Path, iterations: int) -> list[str]:
             "--cfg", "log.save_interval=2", "torch_threads=1", "ppo.num_steps=8", *SMALL_NETS,
             "ppo.schedule=linear", "ppo.target_kl=0.01",  # both derive from the iteration and rollout: exact resume
             "log.keep_every=3",  # policies kept at 3 and 6: the killed run writes 3 before or after its kill
+            "ppo.value_norm=true", "ppo.grad_clip=separate",  # the value moments must come back with the checkpoint
             "--no-progress", "--no-tensorboard", "--out", str(out)]
 
 

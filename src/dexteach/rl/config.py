@@ -108,6 +108,14 @@ Bi-DexHands anneals); the horizon is the run's `iterations`, so a run continued 
     stays at 0.02 and they fall as far (docs/results/bounds/README.md)."""
     normalize_advantages: bool = True
     """Normalise advantages over the whole batch (mean 0, std 1) before the epochs."""
+    value_norm: bool = False
+    """Keep a running mean and variance of the value targets (the GAE returns, merged each update before its
+    epochs) and let the critic learn them standardised: its output is de-normalised wherever a value enters GAE
+    or a timeout bootstrap, and the value loss (and ``value_clip``) is in the standardised units. The
+    ``normalize_value`` of rl_games (IsaacGymEnvs' PPO), without PopArt's rescaling of the output layer. False
+    (default; the thesis and Bi-DexHands have none). Why it exists: on grasp_and_place's warm start the value loss
+    is 3-30 while the clone succeeds, and with 8-step rollouts every advantage rests on the critic
+    (docs/results/bc/README.md, "What is lost is off the demos' states")."""
     bounds_coef: float = 0.0
     """Weight of a penalty on the actor's mean beyond the env's action box [-1, 1]: per sample the sum over action
     dims of max(|mu| - 1, 0)^2, averaged over the minibatch (the bounds loss of rl_games, IsaacGymEnvs' PPO).

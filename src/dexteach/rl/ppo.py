@@ -12,6 +12,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from dexteach.errors import DexteachError
 from dexteach.rl.actor_critic import ActorCritic
 from dexteach.rl.bc import bc_loss
 from dexteach.rl.config import PPOConfig
@@ -59,6 +60,41 @@ def gaussian_kl(mu_old: torch.Tensor, std_old: torch.Tensor, mu: torch.Tensor, s
     return kl.sum(-1).mean()
 
 
+class RunningMeanStd:
+    """Running mean and variance of a scalar stream, merged batch by batch (Chan et al.), in float64."""
+
+    def __init__(self, device: torch.device):
+        self.mean = torch.zeros((), dtype=torch.float64, device=device)
+        self.var = torch.ones((), dtype=torch.float64, device=device)
+        self.count = torch.zeros((), dtype=torch.float64, device=device)
+
+    def update(self, x: torch.Tensor) -> None:
+        """Merge the values of `x` (any shape) into the running moments; the first batch sets them."""
+        x = x.detach().to(torch.float64).flatten()
+        n = float(x.numel())
+        mean, var = x.mean(), x.var(unbiased=False)
+        total = self.count + n
+        delta = mean - self.mean
+        m2 = self.var * self.count + var * n + delta.pow(2) * self.count * n / total
+        self.mean, self.var, self.count = self.mean + delta * n / total, m2 / total, total
+
+    def std(self) -> torch.Tensor:
+        return (self.var + 1e-8).sqrt()
+
+    def normalise(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x - self.mean) / self.std()).to(x.dtype)
+
+    def denormalise(self, x: torch.Tensor) -> torch.Tensor:
+        return (x * self.std() + self.mean).to(x.dtype)
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {"mean": self.mean.clone(), "var": self.var.clone(), "count": self.count.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for k in ("mean", "var", "count"):
+            setattr(self, k, state[k].to(device=self.mean.device, dtype=torch.float64).clone())
+
+
 class PPO:
     """PPO on an `ActorCritic`, owning the rollout storage (on `device`) and one Adam over all parameters."""
 
@@ -67,6 +103,12 @@ class PPO:
         self.learning_rate = cfg.learning_rate
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.learning_rate)
         self.storage = RolloutStorage(cfg.num_steps, num_envs, policy.obs_dim, policy.action_dim, self.device)
+        self.value_norm = RunningMeanStd(self.device) if cfg.value_norm else None
+
+    def _value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V(obs) in the reward's units (the critic's output de-normalised under `value_norm`)."""
+        v = self.policy.value(obs)
+        return v if self.value_norm is None else self.value_norm.denormalise(v)
 
     # --- rollout ---------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -77,6 +119,8 @@ class PPO:
         ``torch.inference_mode``.
         """
         action, log_prob, value, mean = self.policy.act(obs)
+        if self.value_norm is not None:
+            value = self.value_norm.denormalise(value)
         self.storage.add(
             obs=obs,
             actions=action,
@@ -109,8 +153,8 @@ class PPO:
             mask = s.truncated
             idx = mask.nonzero(as_tuple=True)
             if idx[0].numel():
-                s.rewards[idx] += self.cfg.gamma * self.policy.value(s.final_obs[idx])
-        last_values = self.policy.value(last_obs)
+                s.rewards[idx] += self.cfg.gamma * self._value(s.final_obs[idx])
+        last_values = self._value(last_obs)
         adv, ret = compute_gae(s.rewards, s.values, s.dones, last_values, self.cfg.gamma, self.cfg.lam)
         s.advantages.copy_(adv)
         s.returns.copy_(ret)
@@ -130,6 +174,9 @@ class PPO:
         old_logp, old_values, returns = s.flat("log_probs"), s.flat("values"), s.flat("returns")
         old_mu, old_kl_std = s.flat("mu"), s.flat("kl_std")
         advantages = s.flat("advantages")
+        if self.value_norm is not None:  # the critic learns the returns in the running moments' units
+            self.value_norm.update(returns)
+            returns, old_values = self.value_norm.normalise(returns), self.value_norm.normalise(old_values)
         if cfg.normalize_advantages:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         sums: dict[str, float] = {"surrogate": 0.0, "value": 0.0, "entropy": 0.0, "kl": 0.0}
@@ -221,6 +268,7 @@ class PPO:
             "policy": self.policy.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "learning_rate": self.learning_rate,
+            **({} if self.value_norm is None else {"value_norm": self.value_norm.state_dict()}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -228,3 +276,11 @@ class PPO:
         self.policy.load_state_dict(state["policy"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.learning_rate = float(state["learning_rate"])
+        if self.value_norm is not None:
+            moments = state.get("value_norm")
+            if not (isinstance(moments, dict) and all(
+                    isinstance(moments.get(k), torch.Tensor) and moments[k].numel() == 1
+                    and bool(torch.isfinite(moments[k])) for k in ("mean", "var", "count"))):
+                raise DexteachError("the checkpoint holds no finite value-normaliser moments, which "
+                                    "ppo.value_norm=true needs (saved by a run without it?)")
+            self.value_norm.load_state_dict(moments)
