@@ -90,9 +90,16 @@ class RunningMeanStd:
     def state_dict(self) -> dict[str, torch.Tensor]:
         return {"mean": self.mean.clone(), "var": self.var.clone(), "count": self.count.clone()}
 
-    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
-        for k in ("mean", "var", "count"):
-            setattr(self, k, state[k].to(device=self.mean.device, dtype=torch.float64).clone())
+    def load_state_dict(self, state: Any) -> None:
+        """Inverse of `state_dict`; anything but three finite scalars is refused with one line."""
+        keys = ("mean", "var", "count")
+        if not (isinstance(state, dict) and all(
+                isinstance(state.get(k), torch.Tensor) and state[k].numel() == 1 and bool(torch.isfinite(state[k]))
+                for k in keys)):
+            raise DexteachError("the checkpoint holds no finite value-normaliser moments, which "
+                                "ppo.value_norm=true needs (saved by a run without it?)")
+        for k in keys:
+            setattr(self, k, state[k].to(device=self.mean.device, dtype=torch.float64).reshape(()).clone())
 
 
 class PPO:
@@ -277,10 +284,4 @@ class PPO:
         self.optimizer.load_state_dict(state["optimizer"])
         self.learning_rate = float(state["learning_rate"])
         if self.value_norm is not None:
-            moments = state.get("value_norm")
-            if not (isinstance(moments, dict) and all(
-                    isinstance(moments.get(k), torch.Tensor) and moments[k].numel() == 1
-                    and bool(torch.isfinite(moments[k])) for k in ("mean", "var", "count"))):
-                raise DexteachError("the checkpoint holds no finite value-normaliser moments, which "
-                                    "ppo.value_norm=true needs (saved by a run without it?)")
-            self.value_norm.load_state_dict(moments)
+            self.value_norm.load_state_dict(state.get("value_norm"))
