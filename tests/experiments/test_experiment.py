@@ -559,6 +559,29 @@ def test_eval_episodes_zero_writes_no_evaluation(tmp_path):
     assert "final evaluation" not in (out / "toy/warm-start/seed0/train.log").read_text()
 
 
+ARMS = ('tasks = ["toy"]\nseeds = 2\niterations = 2\nnum_envs = 4\n[resources]\nnum_cpus = 1\n'
+        '[arms.plain]\nlabel = "PPO"\nmethod = "ppo"\n'
+        '[arms.slow]\nlabel = "PPO, lower rate"\nmethod = "ppo"\ncfg = { ppo = { learning_rate = 1e-5 } }\n'
+        '[arms.ibc]\nlabel = "IBC-RL"\nmethod = "ibc-rl"\ndemos = "toy.npz"\n')
+
+
+@pytest.mark.parametrize("only, keys", [
+    (["method=ppo"], {"toy/plain/seed0", "toy/plain/seed1", "toy/slow/seed0", "toy/slow/seed1"}),
+    (["group=slow"], {"toy/slow/seed0", "toy/slow/seed1"}),
+    (["method=ppo", "seed=1"], {"toy/plain/seed1", "toy/slow/seed1"}),
+    (["group=plain,ibc", "seed=0"], {"toy/plain/seed0", "toy/ibc/seed0"}),
+])
+def test_only_method_picks_every_arm_of_that_method_and_group_one_arm(tmp_path, only, keys):
+    from dexteach.experiments.runner import select_trials
+    from dexteach.experiments.spec import load_spec
+
+    save_npz(tmp_path / "toy.npz", toy_demos(2, max_episode_steps=50))
+    (tmp_path / "arms.toml").write_text(ARMS.replace('"toy.npz"', f'"{tmp_path}/toy.npz"'))
+    trials = load_spec(tmp_path / "arms.toml").trials
+    assert {t.key for t in trials} >= keys and len(trials) == 6
+    assert select_trials(trials, only) == keys
+
+
 @pytest.mark.parametrize("only, message", [
     (["colour=red"], "expected task=..., method=..."),
     (["seed"], "expected task=..., method=..."),

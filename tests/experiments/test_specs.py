@@ -226,6 +226,24 @@ def test_fig5_strategy_is_fig5s_demo_arms_on_one_strategy_cloned_with_noise():
         1, "feedback", "tracker", 6, 0, None)
 
 
+
+def test_fig5_strategy_512_runs_every_arm_on_the_same_ppo_settings_at_512_envs():
+    demo_arms, spec = load_spec(SPECS / "fig5-strategy.toml"), load_spec(SPECS / "fig5-strategy-512.toml")
+    assert list(spec.groups) == ["ppo_steady", "warm_steady", "ibc_steady"]
+    assert [t.method for t in spec.trials] == ["ppo"] * 5 + ["warm-start"] * 5 + ["ibc-rl"] * 5
+    steady = {"ppo.grad_clip": "separate", "ppo.schedule": "adaptive", "ppo.lr_min": 1e-6, "ppo.value_norm": True,
+              "ppo.bounds_coef": 1.0}
+    (bc,) = {tuple(sorted((k, v) for k, v in t.cfg.items() if k.startswith("bc."))) for t in demo_arms.trials}
+    for t in spec.trials:
+        assert (t.iterations, t.num_envs) == (1000, 512)
+        if t.method == "ppo":
+            assert t.cfg == steady and t.demos is None
+        else:  # the demo arms' BC exactly as fig5-strategy's, PPO as the PPO arm's
+            assert t.cfg == {**dict(bc), **steady}
+            assert t.demos == "experiments/demos/grasp_and_place-strategy1.hdf5"
+    assert [_prepare_command(spec, s) for s in spec.prepare] == [_prepare_command(demo_arms, s)
+                                                                 for s in demo_arms.prepare]
+
 def test_fig6_gated_is_fig6_on_the_reference_reward():
     base, gated = load_spec(SPECS / "fig6.toml"), load_spec(SPECS / "fig6-gated.toml")
     assert [t.key for t in gated.trials] == [t.key for t in base.trials]

@@ -26,8 +26,8 @@ class ExperimentRunCmd:
     preset: Literal["small", "thesis"] | None = None
     """Override the spec's preset; its [by_preset.<preset>] table sets the budgets."""
     only: list[str] = field(default_factory=list)
-    """Run only some trials, e.g. method=ibc-rl seed=0,1 (keys task, method or group, seed; filters combine); the
-    others are left as they are and a later run without --only does them."""
+    """Run only some trials, e.g. method=ibc-rl seed=0,1 (keys: task, method, group (an arm's name in the spec),
+    seed; filters combine); the others are left as they are and a later run without --only does them."""
 
     def run(self) -> int:
         """Validate the spec, run the prepare steps, run the trials; exit 1 if any trial failed."""

@@ -160,12 +160,16 @@ def _was(run_dir: Path, state: str, budget: int) -> str:
 
 
 def select_trials(trials: list[Trial], only: list[str]) -> set[str]:
-    """Keys of the trials every ``KEY=V1,V2`` filter of `only` admits (keys: task, group or method, seed)."""
+    """Keys of the trials every ``KEY=V1,V2`` filter of `only` admits.
+
+    Keys: task, method (the trial's ``--method``: every arm that runs it), group (the arm's name in the spec,
+    which is the method's unless the spec names its arms), seed.
+    """
     keep = {t.key for t in trials}
     for item in only:
         key, sep, values = item.partition("=")
-        key = {"method": "group"}.get(key.strip(), key.strip())
-        if not sep or key not in ("task", "group", "seed") or not values.strip():
+        key = key.strip()
+        if not sep or key not in ("task", "method", "group", "seed") or not values.strip():
             raise DexteachError(f"--only {item!r}: expected task=..., method=... (or group=...) or seed=..., "
                                 "values separated by commas")
         wanted = {v.strip() for v in values.split(",")}
