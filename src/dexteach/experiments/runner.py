@@ -170,7 +170,7 @@ def select_trials(trials: list[Trial], only: list[str]) -> set[str]:
         key, sep, values = item.partition("=")
         key = key.strip()
         if not sep or key not in ("task", "method", "group", "seed") or not values.strip():
-            raise DexteachError(f"--only {item!r}: expected task=..., method=... (or group=...) or seed=..., "
+            raise DexteachError(f"--only {item!r}: expected task=..., method=..., group=... or seed=..., "
                                 "values separated by commas")
         wanted = {v.strip() for v in values.split(",")}
         keep &= {t.key for t in trials if str(getattr(t, key)) in wanted}
